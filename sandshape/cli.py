@@ -1,0 +1,33 @@
+"""The ``sandshape`` command line. Commands live in ``sandshape.commands``; this file wires them."""
+
+from __future__ import annotations
+
+import typer
+
+from sandshape import __version__
+
+app = typer.Typer(
+    name="sandshape",
+    help="Shape granular media into goal height maps: goals, simulator, planners, evaluation.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(f"sandshape {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: bool = typer.Option(
+        False, "--version", callback=_print_version, is_eager=True, help="Print the version."
+    ),
+) -> None:
+    """Shape granular media into goal height maps."""
+
+
+# -- command registration: one line per command module --------------------------------------

@@ -1,0 +1,13 @@
+"""Errors meant for users: the CLI prints them as one line and exits non-zero."""
+
+
+class SandshapeError(Exception):
+    """Base class of every error sandshape reports to its users."""
+
+
+class GoalFileError(SandshapeError, ValueError):
+    """A goal file is missing, malformed, or describes an impossible goal."""
+
+
+class ConfigError(SandshapeError, ValueError):
+    """A configuration value or command-line parameter is impossible."""
