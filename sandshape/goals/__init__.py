@@ -1,0 +1,77 @@
+"""Goal height maps: goals and goal sets, files, generators, viability, placement."""
+
+from sandshape.goals.goal import (
+    FAMILIES,
+    GOAL_MASK_TOL,
+    MAX_SHIFT,
+    PLACEMENT_WINDOW,
+    Goal,
+    GoalSet,
+    goal_mask,
+    place_goal,
+    random_shift,
+)
+from sandshape.goals.io import (
+    default_goal_set_path,
+    load_goal,
+    load_goal_set,
+    save_goal,
+    save_goal_set,
+)
+from sandshape.goals.shapes import (
+    GENERATED_FAMILIES,
+    generate_goal,
+    generate_goal_set,
+    goal_seed,
+)
+from sandshape.goals.viability import (
+    MAX_GOAL_DEPTH,
+    MAX_GOAL_EXTENT,
+    NotViableWarning,
+    ViabilityReport,
+    goal_rule_violations,
+    is_single_stroke,
+    is_viable,
+    make_viable,
+    viability_report,
+)
+
+
+def __getattr__(name: str):
+    # The mesh/fresco module imports trimesh; load it only when asked for.
+    if name in ("fragment_goal_from_mesh", "procedural_fresco_heights"):
+        from sandshape.goals import fresco
+
+        return getattr(fresco, name)
+    raise AttributeError(f"module 'sandshape.goals' has no attribute {name!r}")
+
+
+__all__ = [
+    "FAMILIES",
+    "GENERATED_FAMILIES",
+    "GOAL_MASK_TOL",
+    "MAX_GOAL_DEPTH",
+    "MAX_GOAL_EXTENT",
+    "MAX_SHIFT",
+    "PLACEMENT_WINDOW",
+    "Goal",
+    "GoalSet",
+    "NotViableWarning",
+    "ViabilityReport",
+    "default_goal_set_path",
+    "generate_goal",
+    "generate_goal_set",
+    "goal_mask",
+    "goal_rule_violations",
+    "goal_seed",
+    "is_single_stroke",
+    "is_viable",
+    "load_goal",
+    "load_goal_set",
+    "make_viable",
+    "place_goal",
+    "random_shift",
+    "save_goal",
+    "save_goal_set",
+    "viability_report",
+]

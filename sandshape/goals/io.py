@@ -1,0 +1,380 @@
+"""Reading and writing goal files, with one clear ``GoalFileError`` per bad input.
+
+Formats
+-------
+``.npz`` (ours)
+    Entries ``format`` ("sandshape-goals"), ``version``, ``heights`` [m] ((H, W) for one goal,
+    (N, H, W) for a set), ``cell_size`` [m], ``h0`` [m], ``families`` (unicode), ``seeds``
+    (int64) and ``params`` (one JSON text). No object arrays; written byte-reproducibly.
+``.npy``
+    A plain 2-D array of heights above the floor [m].
+``.txt`` / ``.csv``
+    The paper's released format: a matrix (26 x 26) of absolute heights in mm with the flat
+    bed at 60 mm, whitespace- (or comma-) separated.
+
+Grids smaller than the box are embedded centred (filled with ``h0``); larger ones are refused.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+import sandshape
+from sandshape.errors import GoalFileError
+from sandshape.goals.goal import GOAL_MASK_TOL, Goal, GoalSet
+from sandshape.goals.viability import warn_if_not_viable
+from sandshape.sim.config import SandConfig
+
+FORMAT_NAME = "sandshape-goals"
+FORMAT_VERSION = 1
+
+#: Flat bed of the paper's text format [mm].
+TEXT_FORMAT_H0_MM = 60.0
+
+#: Grid of the paper's text format [cells].
+TEXT_FORMAT_SHAPE = (26, 26)
+
+#: Heights above h0 by less than this are float noise and clipped to h0 [m].
+ABOVE_H0_TOL = 1e-6
+
+#: A metres height map above this is surely in millimetres [m].
+MILLIMETRE_HINT = 1.0
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_TEXT_SUFFIXES = (".txt", ".csv")
+
+
+# -- writing -------------------------------------------------------------------------------
+
+
+def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
+    """An ``.npz`` whose bytes depend only on ``arrays`` (fixed zip dates, sorted order)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name in arrays:
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asarray(arrays[name]), allow_pickle=False)
+            archive.writestr(info, buffer.getvalue(), compresslevel=9)
+    return path
+
+
+def _text(value: str) -> np.ndarray:
+    return np.array(value, dtype=f"<U{max(1, len(value))}")
+
+
+def save_goal_set(goals: GoalSet, path: str | Path) -> Path:
+    """Write a goal set as a byte-reproducible ``.npz``; returns the path."""
+    return _write_npz(
+        Path(path),
+        {
+            "format": _text(FORMAT_NAME),
+            "version": np.array(FORMAT_VERSION, dtype=np.int64),
+            "heights": np.ascontiguousarray(goals.heights, dtype="<f8"),
+            "cell_size": np.array(goals.cell_size, dtype="<f8"),
+            "h0": np.array(goals.h0, dtype="<f8"),
+            "families": np.asarray(goals.families, dtype="<U9"),
+            "seeds": np.asarray(goals.seeds, dtype="<i8"),
+            "params": _text(json.dumps(goals.params, sort_keys=True, allow_nan=False)),
+        },
+    )
+
+
+def save_goal(goal: Goal, path: str | Path) -> Path:
+    """Write one goal; the suffix picks ``.npz`` (ours), ``.npy`` (metres) or ``.txt``/``.csv``.
+
+    The text format keeps only the central 26 x 26 cells, in mm relative to a 60 mm bed.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        return _write_npz(
+            path,
+            {
+                "format": _text(FORMAT_NAME),
+                "version": np.array(FORMAT_VERSION, dtype=np.int64),
+                "heights": np.ascontiguousarray(goal.heights, dtype="<f8"),
+                "cell_size": np.array(goal.cell_size, dtype="<f8"),
+                "h0": np.array(goal.h0, dtype="<f8"),
+                "families": np.asarray([goal.family], dtype="<U9"),
+                "seeds": np.asarray([goal.seed], dtype="<i8"),
+                "params": _text(json.dumps([goal.params], sort_keys=True, allow_nan=False)),
+            },
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".npy":
+        with path.open("wb") as f:
+            np.lib.format.write_array(f, np.asarray(goal.heights, dtype="<f8"), allow_pickle=False)
+        return path
+    if suffix in _TEXT_SUFFIXES:
+        rows, cols = goal.shape
+        wr, wc = TEXT_FORMAT_SHAPE
+        if rows < wr or cols < wc:
+            raise GoalFileError(f"the text format needs a grid of at least {wr} x {wc} cells")
+        r0, c0 = (rows - wr) // 2, (cols - wc) // 2
+        if (
+            goal.mask()[np.r_[:r0, r0 + wr : rows]].any()
+            or goal.mask()[:, np.r_[:c0, c0 + wc : cols]].any()
+        ):
+            raise GoalFileError("goal reaches outside the central 26 x 26 cells of the text format")
+        window = goal.heights[r0 : r0 + wr, c0 : c0 + wc]
+        absolute_mm = TEXT_FORMAT_H0_MM - (goal.h0 - window) * 1e3
+        delimiter = "," if suffix == ".csv" else " "
+        np.savetxt(path, absolute_mm, fmt="%.6f", delimiter=delimiter)
+        return path
+    raise GoalFileError(f"cannot write goal format {path.suffix!r}; use .npz, .npy, .txt or .csv")
+
+
+# -- reading -------------------------------------------------------------------------------
+
+
+def default_goal_set_path(split: str) -> Path:
+    """Path of the shipped ``goals/<split>.npz`` ("train" or "test") at the repository root.
+
+    Raises
+    ------
+    GoalFileError
+        If ``split`` is unknown or the file is missing.
+    """
+    if split not in ("train", "test"):
+        raise GoalFileError(f"goal split must be 'train' or 'test', got {split!r}")
+    path = Path(sandshape.__file__).resolve().parents[1] / "goals" / f"{split}.npz"
+    if not path.is_file():
+        raise GoalFileError(
+            f"shipped goal set {path} is missing; regenerate it with the command in goals/README.md"
+        )
+    return path
+
+
+def _open_npz(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except ValueError as err:
+        if "pickle" in str(err).lower() or "object" in str(err).lower():
+            raise GoalFileError(
+                f"{path}: holds a pickled/object array, which sandshape never loads"
+            ) from None
+        raise GoalFileError(f"{path}: not a readable .npz file ({err})") from None
+    except (zipfile.BadZipFile, OSError, EOFError) as err:
+        raise GoalFileError(f"{path}: corrupt or unreadable .npz file ({err})") from None
+
+
+def _open_npy(path: Path) -> np.ndarray:
+    try:
+        return np.load(path, allow_pickle=False)
+    except ValueError as err:
+        if "pickle" in str(err).lower() or "object" in str(err).lower():
+            raise GoalFileError(
+                f"{path}: holds a pickled/object array, which sandshape never loads"
+            ) from None
+        raise GoalFileError(f"{path}: not a readable .npy file ({err})") from None
+    except (OSError, EOFError) as err:
+        raise GoalFileError(f"{path}: corrupt or unreadable .npy file ({err})") from None
+
+
+def _open_text(path: Path) -> np.ndarray:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        raise GoalFileError(f"{path}: cannot read the text goal ({err})") from None
+    lines = [ln.replace(",", " ").split() for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise GoalFileError(f"{path}: empty text goal file")
+    if len({len(ln) for ln in lines}) != 1:
+        raise GoalFileError(f"{path}: rows have different numbers of values (not a matrix)")
+    try:
+        values_mm = np.array(lines, dtype=np.float64)
+    except ValueError:
+        raise GoalFileError(f"{path}: not a matrix of numbers (heights in mm)") from None
+    return values_mm
+
+
+def _numeric(array: np.ndarray, path: Path) -> np.ndarray:
+    if array.dtype.kind not in "biuf":
+        raise GoalFileError(f"{path}: heights must be numbers, got dtype {array.dtype}")
+    return array.astype(np.float64)
+
+
+def _validate_heights(heights: np.ndarray, config: SandConfig, path: Path, ndim: int) -> np.ndarray:
+    """Check values of heights [m] with ``ndim`` dims (2 or 3); return them embedded in the box."""
+    if heights.ndim != ndim:
+        want = "2-D (H, W)" if ndim == 2 else "3-D (N, H, W)"
+        raise GoalFileError(f"{path}: heights must be {want}, got shape {heights.shape}")
+    if heights.size == 0:
+        raise GoalFileError(f"{path}: heights are empty, shape {heights.shape}")
+    if not np.isfinite(heights).all():
+        raise GoalFileError(f"{path}: heights contain NaN or inf")
+    top = float(heights.max())
+    if top > MILLIMETRE_HINT:
+        raise GoalFileError(
+            f"{path}: heights reach {top:g}, which looks like millimetres; heights must be metres"
+        )
+    if float(heights.min()) < 0:
+        raise GoalFileError(
+            f"{path}: negative heights (min {float(heights.min()):g} m); heights are metres "
+            "above the box floor"
+        )
+    if top > config.h0 + ABOVE_H0_TOL:
+        raise GoalFileError(
+            f"{path}: heights reach {top * 1e3:.2f} mm, above the flat bed h0 = "
+            f"{config.h0 * 1e3:.2f} mm; goals may only dig"
+        )
+    heights = np.minimum(heights, config.h0)
+    rows, cols = config.grid_shape
+    h, w = heights.shape[-2:]
+    if h > rows or w > cols:
+        raise GoalFileError(f"{path}: goal grid {h} x {w} is larger than the box {rows} x {cols}")
+    if (h, w) != (rows, cols):
+        full = np.full((*heights.shape[:-2], rows, cols), config.h0)
+        r0, c0 = (rows - h) // 2, (cols - w) // 2
+        full[..., r0 : r0 + h, c0 : c0 + w] = heights
+        heights = full
+    empty = ~(heights < config.h0 - GOAL_MASK_TOL).reshape(heights.shape[0] if ndim == 3 else 1, -1)
+    if empty.all(axis=1).any():
+        which = "a goal" if ndim == 3 else "the goal"
+        raise GoalFileError(
+            f"{path}: {which} has no cell below h0 by more than {GOAL_MASK_TOL * 1e3:g} mm"
+        )
+    return heights
+
+
+def _check_grid(value: np.ndarray, expected: float, name: str, path: Path) -> float:
+    try:
+        number = float(np.asarray(value).reshape(()))
+    except (TypeError, ValueError):
+        raise GoalFileError(f"{path}: entry {name!r} must be one number") from None
+    if not abs(number - expected) <= 1e-9:
+        raise GoalFileError(
+            f"{path}: {name} = {number:g} m does not match the configuration's {expected:g} m"
+        )
+    return number
+
+
+def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
+    data = _open_npz(path)
+    missing = [k for k in ("heights", "cell_size", "h0") if k not in data]
+    if missing:
+        raise GoalFileError(f"{path}: not a sandshape goal file (missing {', '.join(missing)})")
+    heights = _numeric(data["heights"], path)
+    single = heights.ndim == 2
+    cell_size = float(np.asarray(data["cell_size"]).reshape(-1)[0])
+    h0 = float(np.asarray(data["h0"]).reshape(-1)[0])
+    if config is None:
+        grid = heights.shape[-2:] if heights.ndim in (2, 3) else (32, 32)
+        try:
+            config = SandConfig(grid_shape=tuple(int(g) for g in grid), cell_size=cell_size, h0=h0)
+        except Exception as err:  # ConfigError: the file's own grid values are impossible
+            raise GoalFileError(f"{path}: impossible grid in file ({err})") from None
+    _check_grid(data["cell_size"], config.cell_size, "cell_size", path)
+    _check_grid(data["h0"], config.h0, "h0", path)
+    heights = _validate_heights(heights[None] if single else heights, config, path, ndim=3)
+    n = heights.shape[0]
+    families = data.get("families", np.array(["user"] * n))
+    seeds = data.get("seeds", np.full(n, -1, dtype=np.int64))
+    if families.dtype.kind != "U" or seeds.dtype.kind not in "iu":
+        raise GoalFileError(f"{path}: 'families' must be unicode and 'seeds' integers")
+    try:
+        params = json.loads(str(data["params"])) if "params" in data else [{}] * n
+    except json.JSONDecodeError as err:
+        raise GoalFileError(f"{path}: 'params' is not valid JSON ({err})") from None
+    if isinstance(params, dict):
+        params = [params]
+    if not (len(families.reshape(-1)) == len(seeds.reshape(-1)) == len(params) == n):
+        raise GoalFileError(f"{path}: metadata lengths do not match the {n} height maps")
+    try:
+        return GoalSet(heights, families.reshape(-1), seeds.reshape(-1), params, cell_size, h0)
+    except ValueError as err:
+        raise GoalFileError(f"{path}: {err}") from None
+
+
+def _read(path: str | Path, config: SandConfig | None) -> GoalSet:
+    path = Path(path)
+    if not path.exists():
+        raise GoalFileError(f"goal file not found: {path}")
+    if not path.is_file():
+        raise GoalFileError(f"not a file: {path}")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        return _read_ours(path, config)
+    config = config or SandConfig()
+    if suffix == ".npy":
+        heights = _numeric(_open_npy(path), path)
+    elif suffix in _TEXT_SUFFIXES:
+        values_mm = _open_text(path)
+        if values_mm.size and np.isfinite(values_mm).all() and 0 < values_mm.max() <= 1.0:
+            raise GoalFileError(
+                f"{path}: values reach only {values_mm.max():g}, which looks like metres; the "
+                f"text format is absolute heights in mm (flat bed at {TEXT_FORMAT_H0_MM:g})"
+            )
+        if (
+            values_mm.size
+            and np.isfinite(values_mm).all()
+            and values_mm.max() > (TEXT_FORMAT_H0_MM + ABOVE_H0_TOL * 1e3)
+        ):
+            raise GoalFileError(
+                f"{path}: heights reach {values_mm.max():g} mm, above the flat bed at "
+                f"{TEXT_FORMAT_H0_MM:g} mm; goals may only dig"
+            )
+        # Depth below the 60 mm bed carries over onto this box's bed.
+        heights = config.h0 - (TEXT_FORMAT_H0_MM - values_mm) * 1e-3
+    else:
+        raise GoalFileError(
+            f"{path}: unknown goal format {path.suffix!r}; use .npz, .npy, .txt or .csv"
+        )
+    heights = _validate_heights(heights, config, path, ndim=2)
+    return GoalSet(heights[None], ["user"], [-1], [{}], config.cell_size, config.h0)
+
+
+def load_goal_set(path: str | Path, config: SandConfig | None = None) -> GoalSet:
+    """Read a goal set from any supported format; a single-goal file gives a set of one.
+
+    Parameters
+    ----------
+    path : str or Path
+    config : SandConfig, optional
+        Box the goals must fit (grid, cell size, h0). Default: the file's own grid for
+        ``.npz``, ``SandConfig()`` otherwise.
+
+    Raises
+    ------
+    GoalFileError
+        One clear line per bad input (missing/corrupt file, pickled or object arrays, wrong
+        dimensions, NaN/inf, negative heights, heights above h0, millimetres where metres are
+        expected, a grid larger than the box, a goal with no cell below h0).
+
+    Warns
+    -----
+    NotViableWarning
+        When a goal has slopes steeper than the angle of repose.
+    """
+    goals = _read(path, config)
+    warn_if_not_viable(
+        goals.heights,
+        config or SandConfig(grid_shape=goals.shape, cell_size=goals.cell_size, h0=goals.h0),
+        str(path),
+    )
+    return goals
+
+
+def load_goal(path: str | Path, config: SandConfig | None = None, index: int | None = None) -> Goal:
+    """Read one goal; ``index`` picks one from a set file (required when it holds several).
+
+    See ``load_goal_set`` for formats, errors and warnings.
+    """
+    goals = load_goal_set(path, config)
+    if index is None:
+        if len(goals) != 1:
+            raise GoalFileError(f"{path}: holds {len(goals)} goals; pass an index to pick one")
+        index = 0
+    if not -len(goals) <= index < len(goals):
+        raise GoalFileError(f"{path}: goal index {index} out of range 0-{len(goals) - 1}")
+    return goals[index]

@@ -1,0 +1,295 @@
+"""Goal generators for the four families, with the SPEC section 4 ranges.
+
+Every draw is uniform from an explicit ``numpy.random.Generator``. Shapes are drawn in mm,
+rasterised onto the box grid (a cell belongs to the shape when its centre does), made viable,
+and checked against the goal rules; a draw that breaks a rule is redrawn. The shape's centre
+is the grid centre plus a uniform sub-cell jitter, so that a side of, say, 45 mm covers 4 or 5
+cells with the right odds instead of always 4.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from skimage.draw import polygon2mask
+
+from sandshape.errors import ConfigError
+from sandshape.goals.goal import Goal, GoalSet
+from sandshape.goals.viability import goal_rule_violations, make_viable
+from sandshape.sim.config import SandConfig
+
+#: The generated families, in the order ``"all"`` produces them.
+GENERATED_FAMILIES = ("rectangle", "l", "polygon", "fresco")
+
+#: Drawn ranges [mm] (SPEC section 4). L bar thickness depends on the split.
+RECTANGLE_SIDE_MM = (40.0, 60.0)
+RECTANGLE_DEPTH_MM = (5.0, 20.0)
+L_OUTER_SIDE_MM = (60.0, 100.0)
+L_THICKNESS_MM = {"train": (30.0, 40.0), "test": (40.0, 50.0)}
+L_DEPTH_MM = (5.0, 20.0)
+POLYGON_VERTICES = (4, 15)
+POLYGON_EXTENT_MM = (75.0, 100.0)
+POLYGON_DEPTH_MM = (10.0, 30.0)
+POLYGON_INNER_COUNT = (1, 2)
+POLYGON_INNER_SCALE = (0.7, 0.9)
+POLYGON_INNER_STEP_MM = (2.0, 5.0)
+#: Terraces deeper than this are cut flat so that no goal exceeds the 3 cm depth rule [mm].
+POLYGON_MAX_DEPTH_MM = 30.0
+
+#: Redraws allowed before a generator gives up.
+MAX_ATTEMPTS = 200
+
+_FAMILY_CODES = {name: code for code, name in enumerate(GENERATED_FAMILIES)}
+_SPLITS = ("train", "test")
+
+Draw = tuple[np.ndarray, dict]
+
+
+def _check_split(split: str) -> None:
+    if split not in _SPLITS:
+        raise ConfigError(f"split must be 'train' or 'test', got {split!r}")
+
+
+def cell_centres_mm(config: SandConfig, rng: np.random.Generator | None) -> tuple[np.ndarray, ...]:
+    """Cell-centre coordinates relative to the (jittered) shape centre [mm].
+
+    Returns ``(x, y, offset)`` with ``x``, ``y`` of shape (H, W) and ``offset = (ox, oy)`` the
+    shape centre's sub-cell offset from the grid centre [mm] (zeros without ``rng``).
+    """
+    rows, cols = config.grid_shape
+    c = config.cell_size * 1e3
+    offset = rng.uniform(-c / 2, c / 2, size=2) if rng is not None else np.zeros(2)
+    x = (np.arange(cols) + 0.5) * c - cols * c / 2 - offset[0]
+    y = (np.arange(rows) + 0.5) * c - rows * c / 2 - offset[1]
+    xx, yy = np.meshgrid(x, y)
+    return xx, yy, offset
+
+
+def _rectangle(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
+    width, height = rng.uniform(*RECTANGLE_SIDE_MM, size=2)
+    depth = rng.uniform(*RECTANGLE_DEPTH_MM)
+    x, y, offset = cell_centres_mm(config, rng)
+    inside = (np.abs(x) < width / 2) & (np.abs(y) < height / 2)
+    heights = config.h0 - depth * 1e-3 * inside
+    params = {"width_mm": width, "height_mm": height, "depth_mm": depth}
+    return heights, params | {"offset_mm": offset.tolist()}
+
+
+def _l_shape(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
+    width, height = rng.uniform(*L_OUTER_SIDE_MM, size=2)
+    thickness = rng.uniform(*L_THICKNESS_MM[split])
+    depth = rng.uniform(*L_DEPTH_MM)
+    corner = int(rng.integers(4))  # which corner of the outer rectangle holds the L's elbow
+    x, y, offset = cell_centres_mm(config, rng)
+    sx, sy = (1 if corner in (0, 3) else -1), (1 if corner in (0, 1) else -1)
+    u, v = x * sx, y * sy
+    outer = (np.abs(u) < width / 2) & (np.abs(v) < height / 2)
+    cut = (u > -width / 2 + thickness) & (v > -height / 2 + thickness)
+    heights = config.h0 - depth * 1e-3 * (outer & ~cut)
+    params = {
+        "width_mm": width,
+        "height_mm": height,
+        "thickness_mm": thickness,
+        "depth_mm": depth,
+        "corner": corner,
+    }
+    return heights, params | {"offset_mm": offset.tolist()}
+
+
+def random_star_polygon(rng: np.random.Generator, n_vertices: int) -> np.ndarray:
+    """A random simple polygon, star-shaped about the origin, as (n, 2) ``(x, y)`` vertices.
+
+    Angles are one jittered draw per sector of ``2 pi / n``, so consecutive vertices are less
+    than ``pi`` apart and the origin sees every edge: scaling about it nests the copy inside.
+    """
+    angles = 2 * np.pi * (np.arange(n_vertices) + rng.uniform(0.0, 1.0, n_vertices)) / n_vertices
+    radii = rng.uniform(0.4, 1.0, n_vertices)
+    return np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
+
+
+def rasterise_polygon(
+    vertices_mm: np.ndarray, config: SandConfig, offset_mm: np.ndarray
+) -> np.ndarray:
+    """Cells whose centres lie inside a polygon given in mm around the (offset) grid centre.
+
+    Returns a bool (H, W) mask (scikit-image's ``polygon2mask`` on cell indices).
+    """
+    rows, cols = config.grid_shape
+    c = config.cell_size * 1e3
+    col = (vertices_mm[:, 0] + offset_mm[0] + cols * c / 2) / c - 0.5
+    row = (vertices_mm[:, 1] + offset_mm[1] + rows * c / 2) / c - 0.5
+    return polygon2mask((rows, cols), np.stack([row, col], axis=1))
+
+
+def _polygon(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
+    n_vertices = int(rng.integers(POLYGON_VERTICES[0], POLYGON_VERTICES[1] + 1))
+    extent = rng.uniform(*POLYGON_EXTENT_MM)
+    depth = rng.uniform(*POLYGON_DEPTH_MM)
+    n_inner = int(rng.integers(POLYGON_INNER_COUNT[0], POLYGON_INNER_COUNT[1] + 1))
+    scales = rng.uniform(*POLYGON_INNER_SCALE, size=n_inner)
+    steps = rng.uniform(*POLYGON_INNER_STEP_MM, size=n_inner)
+    unit = random_star_polygon(rng, n_vertices)
+    # Scale so the larger bounding-box side is the drawn extent; centre the box on the origin.
+    span = unit.max(axis=0) - unit.min(axis=0)
+    centre = (unit.max(axis=0) + unit.min(axis=0)) / 2
+    factor = extent / span.max()
+    outer = (unit - centre) * factor
+    kernel = -centre * factor  # the star centre (nesting centre), in box-centred coordinates
+    _, _, offset = cell_centres_mm(config, rng)
+    depth_map = np.zeros(config.grid_shape)
+    level_scale, level_depth = 1.0, depth
+    levels = [(1.0, depth)]
+    for scale, step in zip(scales, steps, strict=True):
+        level_scale *= scale
+        level_depth += step
+        levels.append((level_scale, level_depth))
+    for scale, level in levels:
+        vertices = kernel + (outer - kernel) * scale
+        inside = rasterise_polygon(vertices, config, offset)
+        depth_map = np.where(inside, min(level, POLYGON_MAX_DEPTH_MM), depth_map)
+    heights = config.h0 - depth_map * 1e-3
+    params = {
+        "n_vertices": n_vertices,
+        "extent_mm": extent,
+        "depth_mm": depth,
+        "inner_scales": scales.tolist(),
+        "inner_steps_mm": steps.tolist(),
+        "max_depth_mm": POLYGON_MAX_DEPTH_MM,
+        "vertices_mm": np.round(outer, 4).tolist(),
+        "offset_mm": offset.tolist(),
+    }
+    return heights, params
+
+
+def _fresco(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
+    from sandshape.goals.fresco import procedural_fresco_heights
+
+    return procedural_fresco_heights(rng, config)
+
+
+_GENERATORS: dict[str, Callable[[np.random.Generator, SandConfig, str], Draw]] = {
+    "rectangle": _rectangle,
+    "l": _l_shape,
+    "polygon": _polygon,
+    "fresco": _fresco,
+}
+
+
+def finish_goal(draw: Callable[[], Draw], family: str, config: SandConfig, seed: int = -1) -> Goal:
+    """Draw until a shape passes the goal rules once made viable; return it as a ``Goal``.
+
+    Raises
+    ------
+    ConfigError
+        If ``MAX_ATTEMPTS`` draws all break a rule (e.g. a grid too small for the family).
+    """
+    last: list[str] = []
+    for attempt in range(MAX_ATTEMPTS):
+        raw, params = draw()
+        heights = make_viable(raw, config)
+        last = goal_rule_violations(heights, config)
+        if not last:
+            params = params | {"attempt": attempt}
+            return Goal(heights, config.cell_size, config.h0, family, seed, params)
+    raise ConfigError(
+        f"no {family} goal met the goal rules in {MAX_ATTEMPTS} draws (last: {'; '.join(last)})"
+    )
+
+
+def generate_goal(
+    family: str,
+    rng: np.random.Generator,
+    config: SandConfig | None = None,
+    split: str = "test",
+    seed: int = -1,
+) -> Goal:
+    """One viable goal of ``family`` ("rectangle", "l", "polygon", "fresco").
+
+    Parameters
+    ----------
+    family : str
+    rng : numpy.random.Generator
+        Source of every draw.
+    config : SandConfig, optional
+        Box grid, cell size, h0 and repose angle; default ``SandConfig()``.
+    split : {"train", "test"}
+        Picks the split's ranges (the L bar thickness differs).
+    seed : int
+        Recorded in the goal (the seed ``rng`` came from; -1 when unknown).
+    """
+    config = config or SandConfig()
+    _check_split(split)
+    if family not in _GENERATORS:
+        raise ConfigError(f"unknown goal family {family!r}; expected one of {GENERATED_FAMILIES}")
+    generator = _GENERATORS[family]
+    goal = finish_goal(lambda: generator(rng, config, split), family, config, seed)
+    return Goal(goal.heights, goal.cell_size, goal.h0, family, seed, goal.params | {"split": split})
+
+
+def goal_seed(seed: int, family: str, index: int) -> int:
+    """The child seed of goal ``index`` of ``family`` in a set generated with ``seed``.
+
+    Derived with ``numpy.random.SeedSequence`` so goal ``i`` is the same whatever the count;
+    ``numpy.random.default_rng(goal_seed(...))`` regenerates that goal.
+    """
+    state = np.random.SeedSequence([int(seed), _FAMILY_CODES[family], int(index)])
+    return int(state.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+
+
+def generate_goal_set(
+    family: str,
+    count: int,
+    seed: int,
+    split: str = "test",
+    config: SandConfig | None = None,
+    meshes: Sequence[str | Path] | None = None,
+    progress: bool = False,
+) -> GoalSet:
+    """``count`` goals of ``family`` ("all": ``count`` of each of the four), set by ``seed``.
+
+    Parameters
+    ----------
+    family : str
+        A family name or "all".
+    count : int
+        Goals per family.
+    seed : int
+        Set seed; goal ``i`` of a family comes from ``goal_seed(seed, family, i)``.
+    split : {"train", "test"}
+    config : SandConfig, optional
+    meshes : sequence of paths, optional
+        Fragment meshes; fresco goal ``i`` then comes from mesh ``i % len(meshes)`` (random
+        yaw and sub-cell offset) instead of the procedural fragment.
+    progress : bool
+        Show a tqdm progress bar.
+    """
+    config = config or SandConfig()
+    _check_split(split)
+    families = GENERATED_FAMILIES if family == "all" else (family,)
+    if any(f not in _GENERATORS for f in families):
+        raise ConfigError(
+            f"unknown goal family {family!r}; expected one of {GENERATED_FAMILIES} or 'all'"
+        )
+    if int(count) != count or count < 1:
+        raise ConfigError(f"count must be a positive integer, got {count}")
+    mesh_list = [Path(m) for m in meshes] if meshes else []
+    jobs = [(f, i) for f in families for i in range(int(count))]
+    if progress:
+        from tqdm import tqdm
+
+        jobs = tqdm(jobs, desc="goals", unit="goal")
+    goals = []
+    for fam, index in jobs:
+        child = goal_seed(seed, fam, index)
+        rng = np.random.default_rng(child)
+        if fam == "fresco" and mesh_list:
+            from sandshape.goals.fresco import fragment_goal_from_mesh
+
+            mesh = mesh_list[index % len(mesh_list)]
+            goal = fragment_goal_from_mesh(mesh, config, rng=rng, seed=child)
+        else:
+            goal = generate_goal(fam, rng, config, split, seed=child)
+        goals.append(goal)
+    return GoalSet.from_goals(goals)
