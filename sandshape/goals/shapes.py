@@ -73,7 +73,7 @@ def _rectangle(rng: np.random.Generator, config: SandConfig, split: str) -> Draw
     x, y, offset = cell_centres_mm(config, rng)
     inside = (np.abs(x) < width / 2) & (np.abs(y) < height / 2)
     heights = config.h0 - depth * 1e-3 * inside
-    params = {"width_mm": width, "height_mm": height, "depth_mm": depth}
+    params = {"width_mm": float(width), "height_mm": float(height), "depth_mm": float(depth)}
     return heights, params | {"offset_mm": offset.tolist()}
 
 
@@ -89,10 +89,10 @@ def _l_shape(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
     cut = (u > -width / 2 + thickness) & (v > -height / 2 + thickness)
     heights = config.h0 - depth * 1e-3 * (outer & ~cut)
     params = {
-        "width_mm": width,
-        "height_mm": height,
-        "thickness_mm": thickness,
-        "depth_mm": depth,
+        "width_mm": float(width),
+        "height_mm": float(height),
+        "thickness_mm": float(thickness),
+        "depth_mm": float(depth),
         "corner": corner,
     }
     return heights, params | {"offset_mm": offset.tolist()}
@@ -152,8 +152,8 @@ def _polygon(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
     heights = config.h0 - depth_map * 1e-3
     params = {
         "n_vertices": n_vertices,
-        "extent_mm": extent,
-        "depth_mm": depth,
+        "extent_mm": float(extent),
+        "depth_mm": float(depth),
         "inner_scales": scales.tolist(),
         "inner_steps_mm": steps.tolist(),
         "max_depth_mm": POLYGON_MAX_DEPTH_MM,
