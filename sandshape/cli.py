@@ -31,3 +31,6 @@ def main(
 
 
 # -- command registration: one line per command module --------------------------------------
+from sandshape.commands.goals import app as goals_app  # noqa: E402
+
+app.add_typer(goals_app, name="goals")
