@@ -1,5 +1,7 @@
 """Height-map granular simulator (sand + tool). Knows nothing of goals, rewards or RL."""
 
 from sandshape.sim.config import SandConfig
+from sandshape.sim.relax import relax
+from sandshape.sim.sim import SandSim
 
-__all__ = ["SandConfig"]
+__all__ = ["SandConfig", "SandSim", "relax"]

@@ -56,24 +56,37 @@ class SandConfig:
     def __post_init__(self) -> None:
         rows, cols = self.grid_shape
         checks = [
-            (int(rows) == rows and int(cols) == cols and rows >= 3 and cols >= 3,
-             f"grid_shape must be two integers >= 3, got {self.grid_shape}"),
-            (self.cell_size > 0 and math.isfinite(self.cell_size),
-             f"cell_size must be a positive length in metres, got {self.cell_size}"),
-            (0 <= self.h0 < self.max_height,
-             f"need 0 <= h0 < max_height, got h0={self.h0}, max_height={self.max_height}"),
-            (math.isfinite(self.max_height),
-             f"max_height must be finite, got {self.max_height}"),
-            (0 < self.repose_angle_deg < 90,
-             f"repose_angle_deg must lie in (0, 90), got {self.repose_angle_deg}"),
-            (len(self.tool_size) == 2 and all(0 < s < math.inf for s in self.tool_size),
-             f"tool_size must be two positive lengths in metres, got {self.tool_size}"),
+            (
+                int(rows) == rows and int(cols) == cols and rows >= 3 and cols >= 3,
+                f"grid_shape must be two integers >= 3, got {self.grid_shape}",
+            ),
+            (
+                self.cell_size > 0 and math.isfinite(self.cell_size),
+                f"cell_size must be a positive length in metres, got {self.cell_size}",
+            ),
+            (
+                0 <= self.h0 < self.max_height,
+                f"need 0 <= h0 < max_height, got h0={self.h0}, max_height={self.max_height}",
+            ),
+            (math.isfinite(self.max_height), f"max_height must be finite, got {self.max_height}"),
+            (
+                0 < self.repose_angle_deg < 90,
+                f"repose_angle_deg must lie in (0, 90), got {self.repose_angle_deg}",
+            ),
+            (
+                len(self.tool_size) == 2 and all(0 < s < math.inf for s in self.tool_size),
+                f"tool_size must be two positive lengths in metres, got {self.tool_size}",
+            ),
             (self.relax_tol >= 0, f"relax_tol must be >= 0, got {self.relax_tol}"),
-            (int(self.relax_max_iter) == self.relax_max_iter and self.relax_max_iter >= 1,
-             f"relax_max_iter must be a positive integer, got {self.relax_max_iter}"),
-            (0 < self.sweep_step <= self.cell_size / 2,
-             f"sweep_step must lie in (0, cell_size / 2 = {self.cell_size / 2}], "
-             f"got {self.sweep_step}"),
+            (
+                int(self.relax_max_iter) == self.relax_max_iter and self.relax_max_iter >= 1,
+                f"relax_max_iter must be a positive integer, got {self.relax_max_iter}",
+            ),
+            (
+                0 < self.sweep_step <= self.cell_size / 2,
+                f"sweep_step must lie in (0, cell_size / 2 = {self.cell_size / 2}], "
+                f"got {self.sweep_step}",
+            ),
         ]
         for ok, message in checks:
             if not ok:

@@ -1,0 +1,63 @@
+"""Settling a height map to the angle of repose, as a pure function."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sandshape.errors import ConfigError
+from sandshape.sim import kernels
+from sandshape.sim.config import SandConfig
+
+
+def relax(
+    heights: np.ndarray,
+    obstacle_mask: np.ndarray | None = None,
+    config: SandConfig = SandConfig(),
+) -> np.ndarray:
+    """Let sand flow until no neighbour slope exceeds the angle of repose.
+
+    Unstable pairs (4-neighbours steeper than ``c * tan(theta)``, diagonals steeper than
+    ``sqrt(2) * c * tan(theta)``, beyond ``config.relax_tol``) exchange sand until stable, over
+    at most ``config.relax_max_iter`` sweeps. Volume is conserved to float rounding, no height
+    becomes negative, and the box walls are closed.
+
+    Parameters
+    ----------
+    heights : (H, W) or (B, H, W) array
+        Heights above the floor [m], not negative.
+    obstacle_mask : bool array of the same shape, optional
+        Cells that take part in no exchange (for example under the tool).
+    config : SandConfig
+        Cell size, angle of repose, tolerance and iteration cap.
+
+    Returns
+    -------
+    numpy.ndarray
+        New float64 array of settled heights, same shape as ``heights``.
+    """
+    settled = np.array(heights, dtype=np.float64, copy=True)
+    if settled.ndim not in (2, 3):
+        raise ConfigError(f"heights must be (H, W) or (B, H, W), got shape {settled.shape}")
+    if not np.all(np.isfinite(settled)) or (settled.size and settled.min() < 0.0):
+        raise ConfigError("heights must be finite and not negative")
+    if obstacle_mask is None:
+        obstacle = np.zeros(settled.shape, dtype=np.bool_)
+    else:
+        obstacle = np.asarray(obstacle_mask, dtype=np.bool_)
+        if obstacle.shape != settled.shape:
+            raise ConfigError(
+                f"obstacle_mask shape {obstacle.shape} differs from heights shape {settled.shape}"
+            )
+    batch = settled.reshape((-1, *settled.shape[-2:]))
+    obstacle = np.ascontiguousarray(obstacle.reshape(batch.shape))
+    sweeps = np.zeros(batch.shape[0], dtype=np.int64)
+    kernels.relax_batch(
+        batch,
+        obstacle,
+        float(config.max_step_orthogonal),
+        float(config.max_step_diagonal),
+        float(config.relax_tol),
+        int(config.relax_max_iter),
+        sweeps,
+    )
+    return settled

@@ -1,0 +1,230 @@
+"""``SandSim``: a batch of sand boxes, each shaped by one box-shaped end-effector."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sandshape.errors import ConfigError
+from sandshape.sim import kernels
+from sandshape.sim.config import SandConfig
+
+# Batches at least this large run the kernel on all CPU threads; smaller ones run serially,
+# where the thread pool's start-up would cost more than it saves.
+PARALLEL_MIN_BATCH = 8
+
+
+def whole_cells(length: float, cell_size: float) -> int:
+    """``length / cell_size`` when it is a whole number (to 1e-9), else 0."""
+    ratio = length / cell_size
+    nearest = round(ratio)
+    return int(nearest) if nearest >= 1 and abs(ratio - nearest) < 1e-9 else 0
+
+
+def validate_heights(heights: np.ndarray, config: SandConfig) -> None:
+    """Raise ``ConfigError`` unless every height is finite and in ``[0, max_height]``."""
+    if not np.all(np.isfinite(heights)):
+        raise ConfigError("heights must be finite")
+    if heights.size and (heights.min() < 0.0 or heights.max() > config.max_height):
+        raise ConfigError(
+            f"heights must lie in [0, max_height = {config.max_height}] m, got "
+            f"[{heights.min():.4g}, {heights.max():.4g}] m"
+        )
+
+
+class SandSim:
+    """``B`` independent sand boxes (height maps) with one end-effector (tool) each.
+
+    Heights are metres above the box floor on the cell-centred grid of ``config``; tool
+    positions are the bottom centre of the end-effector in box coordinates (metres; x, y from
+    the box corner, z above the floor).
+
+    Each ``step`` sweeps every tool from its previous position to the new one in sub-steps of
+    at most ``config.sweep_step``. At each sub-step the sand above the tool bottom in the
+    footprint is pushed into the ring of cells around it (forward for horizontal motion, evenly
+    for pressing down) and the sand settles to the angle of repose; cells under the tool take
+    no part in settling while the tool is in them. Volume is conserved to float rounding.
+
+    Heights above ``config.max_height`` are rejected by ``reset``; ``step`` never clips (which
+    would destroy sand). The limit cannot be reached from a valid bed by ploughing: a berm
+    sheds sand at the angle of repose long before it is that high.
+
+    Parameters
+    ----------
+    config : SandConfig
+        Grid, sand and tool.
+    batch_size : int
+        Number ``B`` of boxes advanced by one ``step``.
+
+    Examples
+    --------
+    >>> sim = SandSim(SandConfig(), batch_size=2)
+    >>> sim.reset()
+    >>> sim.step(np.array([[0.16, 0.16, 0.08], [0.10, 0.10, 0.08]]))  # place above the sand
+    >>> sim.step(np.array([[0.16, 0.16, 0.04], [0.14, 0.10, 0.05]]))  # press, plough
+    >>> bool(sim.in_sand()[0])
+    True
+    """
+
+    def __init__(self, config: SandConfig = SandConfig(), batch_size: int = 1) -> None:
+        if int(batch_size) != batch_size or batch_size < 1:
+            raise ConfigError(f"batch_size must be a positive integer, got {batch_size}")
+        self._config = config
+        self._batch_size = int(batch_size)
+        rows, cols = config.grid_shape
+        shape = (self._batch_size, int(rows), int(cols))
+        self._heights = np.full(shape, config.h0, dtype=np.float64)
+        self._obstacle = np.zeros(shape, dtype=np.bool_)
+        # scratch of the relaxation kernel, zero between calls
+        self._down = np.zeros(shape, dtype=np.int32)
+        self._up = np.zeros(shape, dtype=np.int32)
+        self._delta = np.zeros(shape, dtype=np.float64)
+        self._pos = np.full((self._batch_size, 3), np.nan)
+        self._footprints = kernels.empty_footprints(self._batch_size)
+        self._placed = np.zeros(self._batch_size, dtype=np.bool_)
+        self._full_relax = np.zeros(self._batch_size, dtype=np.bool_)
+        self._touched = np.zeros(self._batch_size, dtype=np.int64)
+        size_x, size_y = config.tool_size
+        self._kernel_params = (
+            float(size_x),
+            float(size_y),
+            whole_cells(size_x, config.cell_size),
+            whole_cells(size_y, config.cell_size),
+            float(config.cell_size),
+            float(config.max_step_orthogonal),
+            float(config.max_step_diagonal),
+            float(config.relax_tol),
+            int(config.relax_max_iter),
+            float(config.sweep_step),
+        )
+        self._kernel = (
+            kernels.step_parallel if self._batch_size >= PARALLEL_MIN_BATCH else kernels.step_serial
+        )
+        self.reset()
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def config(self) -> SandConfig:
+        """The box configuration."""
+        return self._config
+
+    @property
+    def batch_size(self) -> int:
+        """Number ``B`` of boxes."""
+        return self._batch_size
+
+    @property
+    def heights(self) -> np.ndarray:
+        """``(B, H, W)`` heights above the floor [m]: a read-only view (copy it to keep it)."""
+        view = self._heights.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def tool_pos(self) -> np.ndarray:
+        """``(B, 3)`` tool positions [m] after clamping to the floor; NaN until the first step
+        after a reset has placed the tool."""
+        return self._pos.copy()
+
+    def tool_mask(self) -> np.ndarray:
+        """``(B, H, W)`` bool footprint: cells whose centres lie inside the tool's xy rectangle
+        (only the part inside the box; all False before the tool is placed)."""
+        rows, cols = self._config.grid_shape
+        fp = self._footprints
+        r = np.arange(rows)[None, :, None]
+        c = np.arange(cols)[None, None, :]
+        return (
+            (r >= fp[:, 0, None, None])
+            & (r < fp[:, 1, None, None])
+            & (c >= fp[:, 2, None, None])
+            & (c < fp[:, 3, None, None])
+        )
+
+    def in_sand(self) -> np.ndarray:
+        """``(B,)`` bool: the tool bottom is at or below the sand surface of a footprint cell."""
+        return self._touched > 0
+
+    # -- dynamics ------------------------------------------------------------------------
+    def reset(
+        self, heights: np.ndarray | None = None, env_indices: np.ndarray | None = None
+    ) -> None:
+        """Restore boxes to a flat bed at ``h0`` or to given heights.
+
+        Parameters
+        ----------
+        heights : array, optional
+            Heights [m]: ``(B, H, W)``, or ``(H, W)`` for every reset box, or
+            ``(len(env_indices), H, W)``. Taken as given (must lie in ``[0, max_height]``);
+            slopes steeper than the angle of repose collapse during the next ``step``.
+        env_indices : array of int, optional
+            Boxes to reset; default all. The others keep their state.
+
+        Notes
+        -----
+        The next ``step`` of a reset box places its tool at the given position without
+        sweeping; a placement inside the sand displaces it like a vertical press.
+        """
+        if env_indices is None:
+            index = np.arange(self._batch_size)
+        else:
+            index = np.asarray(env_indices)
+            if index.ndim != 1 or not np.issubdtype(index.dtype, np.integer):
+                raise ConfigError("env_indices must be a 1-D array of integers")
+            if index.size and (index.min() < -self._batch_size or index.max() >= self._batch_size):
+                raise ConfigError(
+                    f"env_indices must lie in [0, {self._batch_size}), got {index.tolist()}"
+                )
+            index = np.unique(index % self._batch_size)
+        rows, cols = self._config.grid_shape
+        if heights is None:
+            self._heights[index] = self._config.h0
+            self._full_relax[index] = False  # a flat bed is stable
+        else:
+            given = np.asarray(heights, dtype=np.float64)
+            if given.shape not in ((rows, cols), (index.size, rows, cols)):
+                raise ConfigError(
+                    f"heights must have shape ({rows}, {cols}) or ({index.size}, {rows}, {cols}),"
+                    f" got {given.shape}"
+                )
+            validate_heights(given, self._config)
+            self._heights[index] = given
+            self._full_relax[index] = True
+        self._obstacle[index] = False
+        self._pos[index] = np.nan
+        self._footprints[index] = 0
+        self._placed[index] = False
+        self._touched[index] = 0
+
+    def step(self, tool_pos: np.ndarray) -> None:
+        """Move every tool to ``tool_pos`` (B, 3) [m], sweeping the sand on the way.
+
+        Positions outside the box are allowed (the tool only acts where its footprint overlaps
+        the box); ``z`` below the floor is clamped to 0.
+        """
+        target = np.asarray(tool_pos, dtype=np.float64)
+        if target.shape != (self._batch_size, 3):
+            raise ConfigError(
+                f"tool_pos must have shape ({self._batch_size}, 3), got {target.shape}"
+            )
+        if not np.isfinite(target).all():
+            raise ConfigError("tool_pos must be finite")
+        self._kernel(
+            self._heights,
+            self._obstacle,
+            self._down,
+            self._up,
+            self._delta,
+            self._pos,
+            target,
+            self._footprints,
+            self._placed,
+            self._full_relax,
+            self._touched,
+            *self._kernel_params,
+        )
+
+    def volume(self) -> np.ndarray:
+        """``(B,)`` sand volume of each box [m^3]."""
+        return self._heights.sum(axis=(1, 2)) * self._config.cell_size**2
+
+    def __repr__(self) -> str:
+        return f"SandSim(batch_size={self._batch_size}, config={self._config!r})"

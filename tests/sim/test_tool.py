@@ -1,0 +1,202 @@
+"""The tool: footprint, press, stroke, floor and the box edges."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sim_checks import slope_excess
+
+from sandshape.sim import SandConfig, SandSim
+
+CONFIG = SandConfig()
+TOL = CONFIG.relax_tol + 1e-12
+
+
+def place(sim: SandSim, x: float, y: float, z: float) -> None:
+    sim.step(np.array([[x, y, z]]))
+
+
+def expected_mask(x: float, y: float, config: SandConfig) -> np.ndarray:
+    """Cells whose centres lie in the half-open tool rectangle (plain NumPy)."""
+    rows, cols = config.grid_shape
+    cx = (np.arange(cols) + 0.5) * config.cell_size
+    cy = (np.arange(rows) + 0.5) * config.cell_size
+    sx, sy = config.tool_size
+    in_x = (cx >= x - sx / 2) & (cx < x + sx / 2)
+    in_y = (cy >= y - sy / 2) & (cy < y + sy / 2)
+    return in_y[:, None] & in_x[None, :]
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(0.01, 0.31), y=st.floats(0.01, 0.31))
+def test_two_cm_tool_covers_exactly_two_by_two_cells(x, y):
+    sim = SandSim(CONFIG, 1)
+    place(sim, x, y, 0.15)
+    mask = sim.tool_mask()[0]
+    rows, cols = np.nonzero(mask)
+    assert mask.sum() == 4
+    assert np.ptp(rows) == 1 and np.ptp(cols) == 1
+    centres_x = (cols + 0.5) * CONFIG.cell_size
+    centres_y = (rows + 0.5) * CONFIG.cell_size
+    assert np.all(np.abs(centres_x - x) <= 0.01 + 1e-12)
+    assert np.all(np.abs(centres_y - y) <= 0.01 + 1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-0.05, 0.37), y=st.floats(-0.05, 0.37))
+def test_footprint_is_only_the_inside_part(x, y):
+    sim = SandSim(CONFIG, 1)
+    place(sim, x, y, 0.15)
+    mask = sim.tool_mask()[0]
+    expected = expected_mask(x, y, CONFIG)
+    # the kernel counts whole cells from the lower edge; they agree except when an edge sits
+    # on a cell centre to the last bit, so compare counts and containment with a margin
+    assert mask.sum() <= 4
+    if not np.array_equal(mask, expected):
+        near = expected_mask(x + 1e-9, y + 1e-9, CONFIG) | expected_mask(x - 1e-9, y - 1e-9, CONFIG)
+        assert np.all(mask <= near)
+
+
+def test_vertical_press_leaves_a_hole_and_a_raised_ring_all_round():
+    sim = SandSim(CONFIG, 1)
+    volume0 = sim.volume()
+    place(sim, 0.16, 0.16, 0.10)
+    sim.step(np.array([[0.16, 0.16, 0.03]]))  # press 3 cm into the 6 cm bed
+    heights = sim.heights[0]
+    mask = sim.tool_mask()[0]
+    assert sim.in_sand()[0]
+    assert np.allclose(heights[mask], 0.03)  # tool bottom
+    ring = np.zeros_like(mask)
+    ring[13:19, 13:19] = True  # 14..17 is the footprint (15, 16) grown by 2
+    ring[14:18, 14:18] = False
+    inner = np.zeros_like(mask)
+    inner[14:18, 14:18] = True
+    inner &= ~mask
+    assert np.all(heights[inner] > CONFIG.h0 + 0.003)  # rim raised on every side
+    assert np.all(heights[inner] >= heights[ring].max() - 1e-12)
+    # the rim is symmetric: a vertical press favours no direction
+    assert np.allclose(heights, heights[::-1, ::-1], atol=1e-9)
+    assert abs(sim.volume()[0] - volume0[0]) <= 1e-12 * volume0[0]
+    # lifting: the hole walls collapse to the repose angle, a hole below h0 remains
+    sim.step(np.array([[0.16, 0.16, 0.10]]))
+    heights = sim.heights[0]
+    assert not sim.in_sand()[0]
+    assert heights[15:17, 15:17].max() < CONFIG.h0 - 0.005
+    for side in (heights[13, 14:18], heights[18, 14:18], heights[14:18, 13], heights[14:18, 18]):
+        assert side.min() > CONFIG.h0 + 0.001  # the rim stays raised all round
+    assert slope_excess(heights, CONFIG) <= TOL
+    assert abs(sim.volume()[0] - volume0[0]) <= 1e-12 * volume0[0]
+
+
+def stroke(sim: SandSim, depth: float, x_from: float, x_to: float, y: float, step: float) -> None:
+    z = CONFIG.h0 - depth
+    place(sim, x_from, y, CONFIG.h0 + 0.02)
+    sim.step(np.array([[x_from, y, z]]))
+    for x in np.arange(x_from + step, x_to + 1e-9, step):
+        sim.step(np.array([[x, y, z]]))
+
+
+def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
+    sim = SandSim(CONFIG, 1)
+    volume0 = sim.volume()[0]
+    stroke(sim, 0.03, 0.06, 0.22, 0.16, step=0.04)
+    at_end = sim.heights[0].copy()
+    # berm in front of the tool (x beyond 0.23 m, rows of the path), higher than h0
+    front = at_end[14:18, 23:26]
+    assert front.max() > CONFIG.h0 + 0.005
+    # walls beside the tool behind it already collapsed to the repose angle
+    assert slope_excess(at_end, CONFIG, sim.tool_mask()[0]) <= TOL
+    sim.step(np.array([[0.22, 0.16, 0.12]]))  # lift out
+    heights = sim.heights[0]
+    assert not sim.in_sand()[0]
+    assert slope_excess(heights, CONFIG) <= TOL
+    # trench along the path (rows 15, 16; columns 6..18, the end collapsed under the berm)
+    path = heights[15:17, 6:19]
+    assert path.max() < CONFIG.h0 - 0.005
+    # even depth along the path: no row of holes separated by ridges
+    assert np.abs(np.diff(path, axis=1)).max() < 0.001
+    # sand was pushed aside and ahead: levees beside the trench, the berm beyond its end
+    assert heights[13, 8:19].min() > CONFIG.h0 and heights[18, 8:19].min() > CONFIG.h0
+    assert heights[14:18, 23:26].max() > CONFIG.h0 + 0.005
+    assert abs(heights.sum() * CONFIG.cell_size**2 - volume0) <= 1e-12 * volume0
+
+
+def test_fast_stroke_equals_a_continuous_trench():
+    """One 16 cm move is swept in half-cell sub-steps: the same trench as many short moves."""
+    fast, slow = SandSim(CONFIG, 1), SandSim(CONFIG, 1)
+    stroke(fast, 0.02, 0.08, 0.24, 0.10, step=0.16)
+    stroke(slow, 0.02, 0.08, 0.24, 0.10, step=0.005)
+    for sim in (fast, slow):
+        sim.step(np.array([[0.24, 0.10, 0.12]]))
+    trench = fast.heights[0][9:11, 7:22]
+    assert trench.max() < CONFIG.h0 - 0.003
+    assert np.abs(np.diff(trench, axis=1)).max() < 0.003  # continuous, no ridges
+    # the same as many short moves, up to where each stroke ended its last sub-step
+    assert np.abs(fast.heights[0][:, :21] - slow.heights[0][:, :21]).max() < 0.001
+
+
+def test_the_trailing_side_receives_nothing():
+    sim = SandSim(CONFIG, 1)
+    place(sim, 0.10, 0.16, 0.05)  # press 1 cm
+    pressed = sim.heights[0].copy()
+    sim.step(np.array([[0.104, 0.16, 0.05]]))  # 4 mm forward: one sub-step, same footprint
+    moved = sim.heights[0]
+    assert np.array_equal(moved[:, :8], pressed[:, :8])  # behind: untouched
+
+
+@pytest.mark.parametrize("z", [0.0, -0.05])
+def test_pressing_to_the_floor_loses_no_sand_and_z_clamps(z):
+    sim = SandSim(CONFIG, 1)
+    volume0 = sim.volume()[0]
+    place(sim, 0.16, 0.16, 0.10)
+    sim.step(np.array([[0.16, 0.16, z]]))
+    assert sim.tool_pos[0, 2] == 0.0
+    assert np.all(sim.heights[0][sim.tool_mask()[0]] == 0.0)
+    assert sim.in_sand()[0]
+    assert abs(sim.volume()[0] - volume0) <= 1e-12 * volume0
+    sim.step(np.array([[0.20, 0.16, z]]))  # plough along the floor
+    assert sim.tool_pos[0, 2] == 0.0
+    assert sim.heights.min() >= 0.0
+    assert abs(sim.volume()[0] - volume0) <= 1e-12 * volume0
+
+
+def test_pressing_into_a_corner_keeps_the_sand_in_the_box():
+    sim = SandSim(CONFIG, 1)
+    volume0 = sim.volume()[0]
+    place(sim, 0.01, 0.01, 0.10)
+    sim.step(np.array([[0.01, 0.01, 0.0]]))
+    sim.step(np.array([[-0.005, -0.005, 0.0]]))  # into the walls: nothing ahead can receive
+    assert sim.heights.min() >= 0.0
+    assert abs(sim.volume()[0] - volume0) <= 1e-12 * volume0
+
+
+def test_tool_outside_the_box_does_nothing():
+    sim = SandSim(CONFIG, 1)
+    place(sim, -0.10, 0.16, 0.0)
+    sim.step(np.array([[-0.10, 0.40, 0.0]]))
+    sim.step(np.array([[0.45, 0.40, 0.0]]))
+    assert np.all(sim.heights == CONFIG.h0)
+    assert not sim.tool_mask().any()
+    assert not sim.in_sand()[0]
+    assert np.allclose(sim.tool_pos, [[0.45, 0.40, 0.0]])
+
+
+def test_half_outside_tool_acts_only_inside():
+    sim = SandSim(CONFIG, 1)
+    volume0 = sim.volume()[0]
+    place(sim, 0.0, 0.16, 0.10)  # centred on the wall x = 0
+    sim.step(np.array([[0.0, 0.16, 0.03]]))
+    mask = sim.tool_mask()[0]
+    assert mask.sum() == 2 and mask[:, 0].sum() == 2
+    assert np.allclose(sim.heights[0][mask], 0.03)
+    assert abs(sim.volume()[0] - volume0) <= 1e-12 * volume0
+
+
+def test_tool_above_the_sand_is_not_in_it():
+    sim = SandSim(CONFIG, 1)
+    place(sim, 0.16, 0.16, CONFIG.h0 + 0.001)
+    assert not sim.in_sand()[0]
+    sim.step(np.array([[0.16, 0.16, CONFIG.h0 - 0.001]]))
+    assert sim.in_sand()[0]
