@@ -31,6 +31,12 @@ def main(
 
 
 # -- command registration: one line per command module --------------------------------------
+from sandshape.commands.plan import plan  # noqa: E402
+
+app.command("plan")(plan)
+from sandshape.commands.evaluate import evaluate  # noqa: E402
+
+app.command("evaluate")(evaluate)
 from sandshape.commands.goals import app as goals_app  # noqa: E402
 
 app.add_typer(goals_app, name="goals")

@@ -1,0 +1,139 @@
+"""Configuration of the shaping environment: episode, action scale, observation and rewards."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+from sandshape.errors import ConfigError
+from sandshape.sim.config import SandConfig
+
+
+class ShapingReward(str, Enum):
+    """Which shaping term ``r_s`` rewards progress towards the goal (SPEC section 5)."""
+
+    DELTA = "delta"
+    """``alpha_c * (d_{t-1} - d_t)``: every improvement and every setback counts."""
+    PROGRESSIVE = "progressive"
+    """New best distance is rewarded; new damage outside the goal area is penalised."""
+
+
+class HeightSourceKind(str, Enum):
+    """Where the observed height map comes from."""
+
+    PRIVILEGED = "privileged"
+    """The simulator's own heights ``H^P``."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward terms and weights (SPEC section 5; distances ``d_hat`` in mm).
+
+    Parameters
+    ----------
+    shaping : ShapingReward
+        The shaping term ``r_s``.
+    movement : bool
+        Add the goal-area movement term ``r_m``; ``False`` is the NO-M ablation.
+    alpha_c : float
+        Weight of the shaping improvement [1/mm].
+    alpha_f : float
+        Weight of the outside-damage penalty of the progressive reward [1/mm].
+    alpha_m : float
+        Steepness of the movement term [1/m].
+    """
+
+    shaping: ShapingReward = ShapingReward.DELTA
+    movement: bool = True
+    alpha_c: float = 5000.0
+    alpha_f: float = 1000.0
+    alpha_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shaping", ShapingReward(self.shaping))
+        if min(self.alpha_c, self.alpha_f, self.alpha_m) < 0:
+            raise ConfigError("reward weights alpha_c, alpha_f and alpha_m must be >= 0")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """One shaping episode with the kinematic end-effector.
+
+    Parameters
+    ----------
+    sand : SandConfig
+        The sand box.
+    reward : RewardConfig
+        Reward terms.
+    max_steps : int
+        Horizon ``N_ep``; reaching it truncates the episode.
+    max_delta : float
+        Largest commanded move per axis and step [m]; actions in [-1, 1] scale to it.
+    start_size : tuple of float
+        ``(x, y, z)`` extent of the cuboid the end-effector starts in [m], centred over the box.
+    start_clearance : float
+        Height of the start cuboid's bottom above the flat bed [m].
+    workspace_height : float
+        Highest end-effector bottom [m]; positions are clipped to the box in x, y and to
+        ``[0, workspace_height]`` in z.
+    max_shift : int
+        Largest random goal shift per axis [cells].
+    goal_window : int
+        Side of the central window the goal must stay in [cells].
+    height_diff_scale_mm : float
+        ``H_g - H_c`` is divided by this [mm] and clipped to [-1, 1] in the observation.
+    height_source : HeightSourceKind
+        Which height map the agent observes.
+    """
+
+    sand: SandConfig = field(default_factory=SandConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    max_steps: int = 40
+    max_delta: float = 0.04
+    start_size: tuple[float, float, float] = (0.30, 0.30, 0.05)
+    start_clearance: float = 0.02
+    workspace_height: float = 0.16
+    max_shift: int = 3
+    goal_window: int = 26
+    height_diff_scale_mm: float = 25.0
+    height_source: HeightSourceKind = HeightSourceKind.PRIVILEGED
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "height_source", HeightSourceKind(self.height_source))
+        box_x, box_y = self.sand.box_size
+        top = self.sand.h0 + self.start_clearance + self.start_size[2]
+        checks = [
+            (self.max_steps >= 1, f"max_steps must be >= 1, got {self.max_steps}"),
+            (self.max_delta > 0, f"max_delta must be > 0 m, got {self.max_delta}"),
+            (
+                self.start_size[0] <= box_x
+                and self.start_size[1] <= box_y
+                and min(self.start_size) >= 0,
+                f"start_size {self.start_size} m must fit the box {box_x:.3f} x {box_y:.3f} m",
+            ),
+            (
+                top <= self.workspace_height,
+                f"the start cuboid's top {top:.3f} m lies above workspace_height "
+                f"{self.workspace_height:.3f} m",
+            ),
+            (self.max_shift >= 0, f"max_shift must be >= 0 cells, got {self.max_shift}"),
+            (
+                self.goal_window <= min(self.sand.grid_shape),
+                f"goal_window {self.goal_window} exceeds the grid {self.sand.grid_shape}",
+            ),
+            (self.height_diff_scale_mm > 0, "height_diff_scale_mm must be > 0"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+
+    @property
+    def workspace_low(self) -> tuple[float, float, float]:
+        """Lowest end-effector position ``(x, y, z)`` [m]."""
+        return 0.0, 0.0, 0.0
+
+    @property
+    def workspace_high(self) -> tuple[float, float, float]:
+        """Highest end-effector position ``(x, y, z)`` [m]."""
+        box_x, box_y = self.sand.box_size
+        return box_x, box_y, self.workspace_height

@@ -1,0 +1,246 @@
+"""Paired evaluation: episode k has the same goal, placement and start for every method."""
+
+from __future__ import annotations
+
+import os
+import time
+import zlib
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from multiprocessing import get_context
+
+import numpy as np
+
+from sandshape.env.config import EnvConfig
+from sandshape.env.core import ShapingCore
+from sandshape.env.episodes import paired_episode, placed_goal
+from sandshape.env.rewards import shaping_distance
+from sandshape.errors import ConfigError
+from sandshape.evaluate import metrics
+from sandshape.evaluate.methods import make_strategy, parse_methods
+from sandshape.goals import GoalSet, goal_mask
+from sandshape.planners.base import EpisodeBatch, Strategy
+
+METRIC_NAMES = ("height_diff_mm", "changed_pct", "execution_steps")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """How an evaluation runs.
+
+    Parameters
+    ----------
+    episodes : int
+        Number of paired episodes.
+    seed : int
+        Seed from which every episode's goal, placement and start derive.
+    batch_size : int
+        Episodes advanced together in one simulator call.
+    workers : int
+        Processes; results are identical to a serial run.
+    snapshots : int
+        Episodes whose goal and final height maps are kept for plots.
+    """
+
+    episodes: int = 100
+    seed: int = 0
+    batch_size: int = 50
+    workers: int = 1
+    snapshots: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "batch_size", "workers"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ConfigError(f"seed must be >= 0, got {self.seed}")
+
+
+@dataclass
+class MethodResult:
+    """Per-episode values of one method, aligned by episode."""
+
+    method: str
+    values: dict[str, np.ndarray]
+    snapshots: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+    @staticmethod
+    def concatenate(parts: list[MethodResult]) -> MethodResult:
+        parts = sorted(parts, key=lambda part: part.values["episode"][0])
+        values = {key: np.concatenate([p.values[key] for p in parts]) for key in parts[0].values}
+        snapshots = {k: v for p in parts for k, v in p.snapshots.items()}
+        return MethodResult(parts[0].method, values, snapshots, sum(p.wall_time_s for p in parts))
+
+
+@dataclass
+class Evaluation:
+    """All methods' results of one evaluation."""
+
+    methods: list[str]
+    results: dict[str, MethodResult]
+    config: EvalConfig
+    families: np.ndarray
+    wall_time_s: float
+
+
+def method_rng_key(method: str) -> int:
+    """A stable integer for a method name (Python's ``hash`` is salted per process)."""
+    return zlib.crc32(method.encode())
+
+
+@dataclass
+class Rollout:
+    """How B episodes of one strategy ended."""
+
+    final: np.ndarray
+    """``(B, H, W)`` heights at each episode's last step [m]."""
+    in_sand: np.ndarray
+    """``(B, T)`` bool, tool in the sand after each step."""
+    horizon: np.ndarray
+    """``(B,)`` episode lengths [steps]."""
+
+
+def rollout(strategy: Strategy, batch: EpisodeBatch) -> Rollout:
+    """Run a strategy on a batch of episodes: start, reset, act until each horizon."""
+    batch = batch.with_start(strategy.start_positions(batch))
+    env_config = replace(batch.config, max_steps=np.iinfo(np.int32).max)
+    core = ShapingCore(env_config, batch.size)
+    obs = core.reset(batch.goals, batch.ee_start)
+    strategy.reset(batch, obs)
+    horizon = np.asarray(strategy.horizon, dtype=np.int64)
+    longest = int(horizon.max(initial=0))
+    in_sand = np.zeros((batch.size, longest), dtype=bool)
+    final = core.sim.heights.copy()
+    for t in range(longest):
+        actions = strategy.act(obs)
+        actions[t >= horizon] = 0.0
+        obs, _, _, info = core.step(actions)
+        in_sand[:, t] = info["in_sand"]
+        ending = horizon == t + 1
+        final[ending] = core.sim.heights[ending]
+    return Rollout(final, in_sand, horizon)
+
+
+def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarray]:
+    """The paper's metrics and the final ``d_hat`` of each episode."""
+    h0 = batch.config.sand.h0
+    return {
+        "height_diff_mm": metrics.height_diff_mm(batch.goals, result.final, batch.goal_masks),
+        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, h0),
+        "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
+        "steps": result.horizon,
+        "d_hat_mm": shaping_distance(batch.goals, result.final, h0),
+    }
+
+
+def run_episodes(
+    method: str, goals: GoalSet, episodes: np.ndarray, config: EvalConfig, env_config: EnvConfig
+) -> MethodResult:
+    """Run ``method`` on the given paired episode indices as one batch."""
+    start_time = time.perf_counter()
+    specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
+    placed = np.stack([placed_goal(goals, spec, env_config) for spec in specs])
+    rngs = tuple(
+        np.random.default_rng([config.seed, int(k), method_rng_key(method)]) for k in episodes
+    )
+    batch = EpisodeBatch(
+        placed,
+        goal_mask(placed, env_config.sand.h0),
+        np.stack([s.ee_start for s in specs]),
+        env_config,
+        rngs,
+    )
+    result = rollout(make_strategy(method), batch)
+    elapsed = time.perf_counter() - start_time
+    values = {
+        "episode": np.asarray(episodes, dtype=np.int64),
+        "goal_index": np.array([s.goal_index for s in specs], dtype=np.int64),
+        **episode_metrics(batch, result),
+        "runtime_s": np.full(len(episodes), elapsed / max(len(episodes), 1)),
+    }
+    snapshots = {
+        int(k): (placed[i], result.final[i]) for i, k in enumerate(episodes) if k < config.snapshots
+    }
+    return MethodResult(method, values, snapshots, elapsed)
+
+
+def _limit_threads() -> None:
+    # Worker processes share the cores: one numba thread each avoids oversubscription.
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def evaluate(
+    methods: list[str] | str,
+    goals: GoalSet,
+    config: EvalConfig | None = None,
+    env_config: EnvConfig | None = None,
+    progress: bool = False,
+) -> Evaluation:
+    """Evaluate methods on the same paired episodes.
+
+    Parameters
+    ----------
+    methods : list of str or str
+        Method names (or one comma-separated string), the first is the reference of the tests.
+    goals : GoalSet
+        Test goals.
+    config : EvalConfig, optional
+        Episodes, seed, batching and workers.
+    env_config : EnvConfig, optional
+        Environment settings.
+    progress : bool
+        Show a progress bar (episodes per method).
+
+    Returns
+    -------
+    Evaluation
+    """
+    from tqdm.auto import tqdm
+
+    names = parse_methods(methods) if isinstance(methods, str) else parse_methods(",".join(methods))
+    config = config or EvalConfig()
+    env_config = env_config or EnvConfig(sand=_sand_of(goals))
+    chunk = min(config.batch_size, -(-config.episodes // config.workers))
+    chunks = [
+        np.arange(s, min(s + chunk, config.episodes)) for s in range(0, config.episodes, chunk)
+    ]
+    jobs = [(name, part) for name in names for part in chunks]
+    started = time.perf_counter()
+    parts: dict[str, list[MethodResult]] = {name: [] for name in names}
+    bar = tqdm(
+        total=config.episodes * len(names), unit="episode", disable=not progress, desc="evaluating"
+    )
+    if config.workers == 1:
+        for name, part in jobs:
+            parts[name].append(run_episodes(name, goals, part, config, env_config))
+            bar.update(len(part))
+    else:
+        workers = min(config.workers, len(jobs), os.cpu_count() or 1)
+        with ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_limit_threads
+        ) as pool:
+            futures = [
+                (name, len(part), pool.submit(run_episodes, name, goals, part, config, env_config))
+                for name, part in jobs
+            ]
+            for name, size, future in futures:
+                parts[name].append(future.result())
+                bar.update(size)
+    bar.close()
+    results = {name: MethodResult.concatenate(parts[name]) for name in names}
+    return Evaluation(
+        names, results, config, np.asarray(goals.families), time.perf_counter() - started
+    )
+
+
+def _sand_of(goals: GoalSet):
+    from sandshape.sim.config import SandConfig
+
+    return SandConfig(
+        grid_shape=tuple(goals.heights.shape[1:]),
+        cell_size=float(goals.cell_size),
+        h0=float(goals.h0),
+    )

@@ -1,0 +1,15 @@
+"""Strategies: every method implements :class:`~sandshape.planners.base.Strategy`."""
+
+from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.planners.bcpp import BcppConfig, BcppStrategy, CoveragePlan, plan_bcpp
+from sandshape.planners.random import RandomStrategy
+
+__all__ = [
+    "BcppConfig",
+    "BcppStrategy",
+    "CoveragePlan",
+    "EpisodeBatch",
+    "RandomStrategy",
+    "Strategy",
+    "plan_bcpp",
+]

@@ -1,0 +1,68 @@
+"""The one interface every strategy implements, so the harness treats them all alike."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sandshape.env.config import EnvConfig
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """What a strategy is told about B episodes when they start.
+
+    Attributes
+    ----------
+    goals : numpy.ndarray
+        ``(B, H, W)`` placed goal heights [m].
+    goal_masks : numpy.ndarray
+        ``(B, H, W)`` bool goal areas.
+    ee_start : numpy.ndarray
+        ``(B, 3)`` end-effector starts [m] (after :meth:`Strategy.start_positions`).
+    config : EnvConfig
+        The environment's settings.
+    rngs : tuple of numpy.random.Generator
+        One generator per episode, derived from (seed, episode, method).
+    """
+
+    goals: np.ndarray
+    goal_masks: np.ndarray
+    ee_start: np.ndarray
+    config: EnvConfig
+    rngs: tuple[np.random.Generator, ...]
+
+    @property
+    def size(self) -> int:
+        return self.goals.shape[0]
+
+    def with_start(self, ee_start: np.ndarray) -> EpisodeBatch:
+        return replace(self, ee_start=np.asarray(ee_start, dtype=np.float64))
+
+
+class Strategy(ABC):
+    """A method that shapes sand: B-CPP, RAND, an RL policy, or a future planner.
+
+    The harness calls :meth:`start_positions`, resets the environment there, calls
+    :meth:`reset` with the first observation, then :meth:`act` every step for
+    ``horizon[b]`` steps of episode ``b``.
+    """
+
+    name: str = "strategy"
+
+    def __init__(self) -> None:
+        self.horizon = np.zeros(0, dtype=np.int64)
+
+    def start_positions(self, batch: EpisodeBatch) -> np.ndarray:
+        """Where the end-effector starts, ``(B, 3)`` [m]; by default the episodes' own start."""
+        return batch.ee_start
+
+    @abstractmethod
+    def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
+        """Prepare for B new episodes; must set ``self.horizon`` ``(B,)`` [steps]."""
+
+    @abstractmethod
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions ``(B, 3)`` in [-1, 1] for the batched observation ``obs``."""

@@ -1,0 +1,95 @@
+import json
+
+import numpy as np
+from typer.testing import CliRunner
+
+from sandshape.cli import app
+
+runner = CliRunner()
+
+
+def test_evaluate_writes_table_json_csv_and_plots(tmp_path, small_goals):
+    goals = small_goals.save(tmp_path / "goals.npz")
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            "--method",
+            "bcpp,rand",
+            "--goals",
+            str(goals),
+            "--episodes",
+            "4",
+            "--json",
+            str(tmp_path / "r.json"),
+            "--csv",
+            str(tmp_path / "r.csv"),
+            "--plots",
+            str(tmp_path / "plots"),
+            "--no-progress",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "Height Diff" in result.output and "BCPP" in result.output
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["methods"] == ["bcpp", "rand"]
+    assert len(data["episodes"]["bcpp"]["height_diff_mm"]) == 4
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == 1 + 2 * 4
+    assert (tmp_path / "plots" / "metrics.png").stat().st_size > 5000
+    assert (tmp_path / "plots" / "episode_000.png").exists()
+
+
+def test_evaluate_bad_inputs_fail_with_one_line(tmp_path, small_goals):
+    goals = str(small_goals.save(tmp_path / "goals.npz"))
+    cases = [
+        (["--method", "bcpp,nope"], "unknown method"),
+        (["--method", "rl"], "trained policy"),
+        (["--episodes", "0"], "episodes must be >= 1"),
+        (["--workers", "0"], "workers must be >= 1"),
+    ]
+    for args, message in cases:
+        result = runner.invoke(app, ["evaluate", "--goals", goals, *args])
+        assert result.exit_code == 1, args
+        assert message in result.output
+        assert "Traceback" not in result.output
+    missing = runner.invoke(app, ["evaluate", "--goals", str(tmp_path / "none.npz")])
+    assert missing.exit_code == 1 and "Traceback" not in missing.output
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"not a zip file")
+    bad = runner.invoke(app, ["evaluate", "--goals", str(garbage)])
+    assert bad.exit_code == 1 and len(bad.output.strip().splitlines()) == 1
+
+
+def test_plan_prints_writes_waypoints_and_simulates(tmp_path):
+    goal = np.full((32, 32), 0.06)
+    goal[12:20, 12:18] = 0.055
+    np.save(tmp_path / "goal.npy", goal)
+    result = runner.invoke(
+        app,
+        [
+            "plan",
+            str(tmp_path / "goal.npy"),
+            "--out",
+            str(tmp_path / "plan.json"),
+            "--simulate",
+            "--plot",
+            str(tmp_path / "plan.png"),
+            "--start",
+            "0.1,0.1,0.09",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "waypoints" in result.output and "expected" in result.output
+    assert "Height Diff" in result.output
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["start"] == [0.1, 0.1, 0.09]
+    assert np.array(plan["waypoints"]).shape[1] == 3
+    assert (tmp_path / "plan.png").stat().st_size > 5000
+
+
+def test_plan_rejects_bad_start_and_set_without_index(tmp_path, small_goals):
+    goals = str(small_goals.save(tmp_path / "goals.npz"))
+    result = runner.invoke(app, ["plan", goals, "--index", "0", "--start", "1,2"])
+    assert result.exit_code == 1 and "--start must be X,Y,Z" in result.output
+    result = runner.invoke(app, ["plan", goals])
+    assert result.exit_code == 1 and "index" in result.output
