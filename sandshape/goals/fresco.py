@@ -306,6 +306,13 @@ def fragment_goal_from_mesh(
     else:
         normal, how = _axis_vector(up_axis), "user"
     vertices = vertices @ _rotation_to_up(normal).T
+    # Aligning the normal leaves the yaw arbitrary: turn the footprint's major axis onto x.
+    spread = vertices[:, :2] - vertices[:, :2].mean(axis=0)
+    major = np.linalg.eigh(spread.T @ spread)[1][:, -1]
+    turn = -np.arctan2(major[1], major[0])
+    vertices[:, :2] = vertices[:, :2] @ np.array(
+        [[np.cos(turn), np.sin(turn)], [-np.sin(turn), np.cos(turn)]]
+    )
     yaw = float(rng.uniform(0.0, 2 * np.pi)) if rng is not None else 0.0
     cos, sin = np.cos(yaw), np.sin(yaw)
     vertices[:, :2] = vertices[:, :2] @ np.array([[cos, sin], [-sin, cos]])

@@ -16,7 +16,7 @@ import numpy as np
 from skimage.draw import polygon2mask
 
 from sandshape.errors import ConfigError
-from sandshape.goals.goal import Goal, GoalSet
+from sandshape.goals.goal import PLACEMENT_WINDOW, Goal, GoalSet
 from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
@@ -223,6 +223,12 @@ def generate_goal(
     _check_split(split)
     if family not in _GENERATORS:
         raise ConfigError(f"unknown goal family {family!r}; expected one of {GENERATED_FAMILIES}")
+    rows, cols = config.grid_shape
+    if min(rows, cols) < PLACEMENT_WINDOW:
+        raise ConfigError(
+            f"grid {rows} x {cols} is smaller than the {PLACEMENT_WINDOW} x {PLACEMENT_WINDOW} "
+            "placement window that generated goals must fit"
+        )
     generator = _GENERATORS[family]
     goal = finish_goal(lambda: generator(rng, config, split), family, config, seed)
     return Goal(goal.heights, goal.cell_size, goal.h0, family, seed, goal.params | {"split": split})

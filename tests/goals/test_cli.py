@@ -1,0 +1,68 @@
+"""``sandshape goals`` through typer's CliRunner."""
+
+from __future__ import annotations
+
+import filecmp
+
+import numpy as np
+from conftest import pit
+from typer.testing import CliRunner
+
+from sandshape.cli import app as main_app
+from sandshape.commands.goals import app
+from sandshape.goals import load_goal_set
+from sandshape.sim import SandConfig
+
+runner = CliRunner()
+
+
+def test_generate_show_and_check(tmp_path):
+    out = tmp_path / "g.npz"
+    args = ["generate", "--type", "all", "--count", "3", "--seed", "7", "--out", str(out)]
+    result = runner.invoke(app, [*args, "--preview", str(tmp_path / "p.png")])
+    assert result.exit_code == 0, result.output
+    goals = load_goal_set(out)
+    assert len(goals) == 12 and (tmp_path / "p.png").stat().st_size > 1000
+    again = runner.invoke(app, [*args[:-1], str(tmp_path / "h.npz")])
+    assert again.exit_code == 0 and filecmp.cmp(out, tmp_path / "h.npz", shallow=False)
+    shown = runner.invoke(app, ["show", str(out), "--out", str(tmp_path / "gallery.png")])
+    assert shown.exit_code == 0, shown.output
+    assert "polygon" in shown.output and (tmp_path / "gallery.png").is_file()
+    checked = runner.invoke(app, ["check", str(out)])
+    assert checked.exit_code == 0 and "ok: all 12" in checked.output
+
+
+def test_generate_default_name_and_split(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = runner.invoke(app, ["generate", "--type", "l", "--count", "2", "--split", "train"])
+    assert result.exit_code == 0, result.output
+    goals = load_goal_set(tmp_path / "goals_l_train_seed0_n2.npz")
+    assert all(30 <= p["thickness_mm"] <= 40 for p in goals.params)
+
+
+def test_check_reports_how_far_from_viable(tmp_path):
+    config = SandConfig()
+    np.save(tmp_path / "steep.npy", pit(config, slice(13, 18), slice(13, 18), 0.02))
+    result = runner.invoke(app, ["check", str(tmp_path / "steep.npy")])
+    assert result.exit_code == 2
+    assert "not viable" in result.output and "worst by 14.23 mm" in result.output
+
+
+def test_bad_input_is_one_line_and_non_zero(tmp_path):
+    np.save(tmp_path / "mm.npy", np.full((32, 32), 60.0))
+    for command in (["check", str(tmp_path / "mm.npy")], ["show", str(tmp_path / "none.npz")]):
+        result = runner.invoke(app, command)
+        assert result.exit_code == 1
+        lines = result.output.strip().splitlines()
+        assert (
+            len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in result.output
+        )
+    bad = runner.invoke(app, ["generate", "--type", "hexagon"])
+    assert bad.exit_code != 0
+    wrong = runner.invoke(app, ["generate", "--count", "1", "--out", str(tmp_path / "x.json")])
+    assert wrong.exit_code == 1 and "must end in .npz" in wrong.output
+
+
+def test_registered_in_the_main_cli():
+    result = runner.invoke(main_app, ["goals", "--help"])
+    assert result.exit_code == 0 and "generate" in result.output and "check" in result.output
