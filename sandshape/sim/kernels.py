@@ -8,9 +8,9 @@ Relaxation
 A pair of neighbouring cells is stable when its height difference is at most ``limit``
 (``c * tan(theta)`` for 4-neighbours, ``sqrt(2) * c * tan(theta)`` for diagonals) plus a
 tolerance. Every sweep moves sand synchronously (Jacobi) from the higher to the lower cell of
-each unstable pair (see ``relax_region``). Every transfer is antisymmetric (``-f`` on one cell,
-``+f`` on the other), so volume is conserved to float rounding, and no cell gives away more than
-``n / (n + 1)`` of its height, so none becomes negative.
+each unstable pair (see ``relax_region`` and ``_flow``). Every transfer is antisymmetric (``-f``
+on one cell, ``+f`` on the other), so volume is conserved to float rounding, and no cell gives
+away more than its largest excess, so none becomes negative.
 
 Only a rectangle is swept: the bounding box of the cells that changed in the previous iteration,
 grown by one cell. A pair can only turn unstable when one of its cells changes, so outside that
@@ -38,7 +38,36 @@ from numba import njit, prange
 _FAR_CELLS = 1.0e6
 
 
-_NEIGHBOURS = ((0, 1), (1, 0), (0, -1), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
+@njit(cache=True, inline="always")
+def _forward_pair(i, j, n, limit_orth, limit_diag):
+    """Neighbour ``(k, m)`` of ``(i, j)`` in forward direction ``n`` and the pair's limit.
+
+    The four forward directions (right, down, down-right, down-left) visit every 8-neighbour
+    pair exactly once.
+    """
+    if n == 0:
+        return i, j + 1, limit_orth
+    if n == 1:
+        return i + 1, j, limit_orth
+    if n == 2:
+        return i + 1, j + 1, limit_diag
+    return i + 1, j - 1, limit_diag
+
+
+@njit(cache=True, inline="always")
+def _flow(excess, limit, gives, takes):
+    """Sand moved from the higher cell of an unstable pair to the lower one [m].
+
+    ``gives``: unstable pairs the higher cell gives to; ``takes``: unstable pairs the lower cell
+    takes from (both >= 1). The base share ``excess / (1 + max(gives, takes))`` settles a lone
+    pair exactly at the limit, a column with eight lower neighbours too, and a pit fed by
+    several cells. Alone it lets a surplus trickle down a slope at the limit by halving each
+    sweep (many sweeps for a long tail); the over-relaxed share adds ``min(excess, limit) /
+    gives`` on top, which carries a surplus down such a slope whole, while a lone pair still
+    ends between level and its limit (never reversed). No cell gives more than
+    ``sum(excess) / gives <= max(excess)``, less than its own height, so none turns negative.
+    """
+    return (excess + min(excess, limit) / gives) / (1.0 + max(gives, takes))
 
 
 @njit(cache=True)
@@ -47,13 +76,10 @@ def relax_region(
 ):
     """Settle the sand of one box in place, starting from the rectangle ``[r0, r1) x [c0, c1)``.
 
-    Each sweep is synchronous (Jacobi): every unstable pair ``(p, q)`` with ``p`` higher has
-    excess ``e = h_p - h_q - limit > tol`` and moves ``f = e / (1 + max(n_p, m_q))`` from ``p`` to
-    ``q``, where ``n_p`` counts the unstable pairs ``p`` gives to and ``m_q`` those ``q`` receives
-    from. A lone pair lands exactly at the limit in one sweep, a column over a flat floor
-    exactly at the limit with all eight neighbours, and no cell gives more than
-    ``n / (n + 1)`` of its height. Synchronous updates favour no direction, so a symmetric
-    field stays symmetric (a sequential sweep would drag sand along its visiting order).
+    Each sweep is synchronous (Jacobi): first every unstable pair (difference above its limit
+    plus ``tol``) is counted at both of its cells, then every such pair moves ``_flow`` from its
+    higher to its lower cell, all at once. Synchronous updates favour no direction, so a
+    symmetric field stays symmetric (a sequential sweep drags sand along its visiting order).
 
     Parameters
     ----------
@@ -98,19 +124,23 @@ def relax_region(
                 if obstacle[i, j]:
                     continue
                 hij = h[i, j]
-                for n in range(8):
-                    k = i + _NEIGHBOURS[n][0]
-                    m = j + _NEIGHBOURS[n][1]
-                    if k < r0 or k >= r1 or m < c0 or m >= c1 or obstacle[k, m]:
+                for n in range(4):
+                    k, m, limit = _forward_pair(i, j, n, limit_orth, limit_diag)
+                    if k >= r1 or m < c0 or m >= c1 or obstacle[k, m]:
                         continue
-                    limit = limit_orth if n < 4 else limit_diag
-                    if hij - h[k, m] - limit > tol:
+                    d = hij - h[k, m]
+                    if d > limit + tol:
                         down[i, j] += 1
                         up[k, m] += 1
-                        nr0 = min(nr0, i, k)
-                        nr1 = max(nr1, i, k)
-                        nc0 = min(nc0, j, m)
-                        nc1 = max(nc1, j, m)
+                    elif -d > limit + tol:
+                        down[k, m] += 1
+                        up[i, j] += 1
+                    else:
+                        continue
+                    nr0 = min(nr0, i)
+                    nr1 = max(nr1, k)
+                    nc0 = min(nc0, j, m)
+                    nc1 = max(nc1, j, m)
         if nr1 < 0:
             return sweeps
         if sweeps >= max_iter:
@@ -120,23 +150,25 @@ def relax_region(
                     up[i, j] = 0
             return max_iter + 1
         sweeps += 1
-        # pass 2: antisymmetric flows from the higher cell of every unstable pair
+        # pass 2: antisymmetric flows; both cells of an unstable pair lie in the box
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
-                if down[i, j] == 0:
+                if down[i, j] == 0 and up[i, j] == 0:
                     continue
                 hij = h[i, j]
-                for n in range(8):
-                    k = i + _NEIGHBOURS[n][0]
-                    m = j + _NEIGHBOURS[n][1]
-                    if k < r0 or k >= r1 or m < c0 or m >= c1 or obstacle[k, m]:
+                for n in range(4):
+                    k, m, limit = _forward_pair(i, j, n, limit_orth, limit_diag)
+                    if k > nr1 or m < nc0 or m > nc1 or obstacle[k, m]:
                         continue
-                    limit = limit_orth if n < 4 else limit_diag
-                    excess = hij - h[k, m] - limit
-                    if excess > tol:
-                        f = excess / (1.0 + max(down[i, j], up[k, m]))
+                    d = hij - h[k, m]
+                    if d > limit + tol:
+                        f = _flow(d - limit, limit, down[i, j], up[k, m])
                         delta[i, j] -= f
                         delta[k, m] += f
+                    elif -d > limit + tol:
+                        f = _flow(-d - limit, limit, down[k, m], up[i, j])
+                        delta[k, m] -= f
+                        delta[i, j] += f
         # pass 3: apply, clear the scratch
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):

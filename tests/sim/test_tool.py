@@ -112,8 +112,8 @@ def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
     heights = sim.heights[0]
     assert not sim.in_sand()[0]
     assert slope_excess(heights, CONFIG) <= TOL
-    # trench along the path (rows 15, 16; columns 6..18, the end collapsed under the berm)
-    path = heights[15:17, 6:19]
+    # trench along the path (rows 15, 16; columns 6..17; the end fills from the berm)
+    path = heights[15:17, 6:18]
     assert path.max() < CONFIG.h0 - 0.005
     # even depth along the path: no row of holes separated by ridges
     assert np.abs(np.diff(path, axis=1)).max() < 0.001
