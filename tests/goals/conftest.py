@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from sandshape.sim import SandConfig
@@ -11,10 +10,3 @@ from sandshape.sim import SandConfig
 @pytest.fixture
 def config() -> SandConfig:
     return SandConfig()
-
-
-def pit(config: SandConfig, rows: slice, cols: slice, depth: float) -> np.ndarray:
-    """A flat bed with a rectangular pit of ``depth`` [m] (not made viable)."""
-    heights = np.full(config.grid_shape, config.h0)
-    heights[rows, cols] = config.h0 - depth
-    return heights

@@ -5,7 +5,7 @@ from __future__ import annotations
 import filecmp
 
 import numpy as np
-from conftest import pit
+from goal_helpers import pit
 from typer.testing import CliRunner
 
 from sandshape.cli import app as main_app

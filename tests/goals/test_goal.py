@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import pit
+from goal_helpers import pit
 
 from sandshape.errors import ConfigError
 from sandshape.goals import (

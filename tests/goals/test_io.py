@@ -7,7 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from conftest import pit
+from goal_helpers import pit
 
 from sandshape.errors import GoalFileError
 from sandshape.goals import (
