@@ -128,6 +128,9 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
     return {
         "height_diff_mm": metrics.height_diff_mm(batch.goals, result.final, batch.goal_masks),
         "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, h0),
+        "changed_1mm_pct": metrics.changed_percent(
+            result.final, batch.goal_masks, h0, metrics.COARSE_CHANGED_TOL
+        ),
         "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
         "steps": result.horizon,
         "d_hat_mm": shaping_distance(batch.goals, result.final, h0),

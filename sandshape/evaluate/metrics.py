@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 
-CHANGED_TOL = 1e-3
-"""A goal cell counts as changed when it differs from the flat bed by more than this [m]."""
+from sandshape.goals import GOAL_MASK_TOL
+
+CHANGED_TOL = GOAL_MASK_TOL
+"""A goal cell counts as changed when it differs from the flat bed by more than this [m].
+
+The same small tolerance that defines the goal mask (SPEC section 4 and 9 use one phrase).
+"""
+
+COARSE_CHANGED_TOL = 1e-3
+"""A stricter 1 mm tolerance, reported beside Changed for comparison [m]."""
 
 SAND_EXIT_STEPS = 3
 """Consecutive steps out of the sand that end the execution."""

@@ -49,11 +49,15 @@ class BcppConfig:
         Whether diagonal neighbours join one region (8-connectivity) in the flood fill.
     tool_depth : ToolDepth
         How the goal heights under the footprint set each waypoint's z.
+    overshoot : float
+        How far each sweep line continues past the region's edge, rising to the surface, to
+        push its berm off the region [cells]; 0 stops at the edge.
     """
 
     clearance: float = 0.02
     diagonal_regions: bool = True
     tool_depth: ToolDepth = ToolDepth.MEAN
+    overshoot: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool_depth", ToolDepth(self.tool_depth))
@@ -126,7 +130,7 @@ def _band_waypoints(
     goal: np.ndarray,
     mask: np.ndarray,
     sand: SandConfig,
-    depth: ToolDepth,
+    config: BcppConfig,
 ) -> np.ndarray:
     """Waypoints along one band, one cell apart, z from the goal heights under the footprint."""
     c = sand.cell_size
@@ -141,7 +145,16 @@ def _band_waypoints(
     for k, x in enumerate(xs):
         rows, cols = footprint_cells(x, y, sand)
         under, inside = goal[rows, cols], mask[rows, cols]
-        points[k] = x, y, _REDUCERS[depth](under[inside]) if inside.any() else under.min()
+        points[k] = (
+            x,
+            y,
+            _REDUCERS[config.tool_depth](under[inside]) if inside.any() else under.min(),
+        )
+    if config.overshoot > 0:
+        # carry the berm off the region: keep pushing past the edge while rising to the surface
+        direction = -1.0 if reverse else 1.0
+        exit_x = points[-1, 0] + direction * config.overshoot * c
+        points = np.vstack([points, [exit_x, y, sand.h0]])
     return points
 
 
@@ -152,11 +165,11 @@ def _cell_path(
     goal: np.ndarray,
     mask: np.ndarray,
     sand: SandConfig,
-    depth: ToolDepth,
+    config: BcppConfig,
 ) -> np.ndarray:
     bands = cell.bands[::-1] if from_bottom else cell.bands
     lines = [
-        _band_waypoints(band, from_right ^ (k % 2 == 1), goal, mask, sand, depth)
+        _band_waypoints(band, from_right ^ (k % 2 == 1), goal, mask, sand, config)
         for k, band in enumerate(bands)
     ]
     return np.vstack(lines)
@@ -168,14 +181,14 @@ def _nearest_entry(
     goal: np.ndarray,
     mask: np.ndarray,
     sand: SandConfig,
-    depth: ToolDepth,
+    config: BcppConfig,
 ) -> tuple[int, np.ndarray]:
     """Index and path of the unvisited cell whose best entry lies closest to ``position``."""
     best = None
     for index, cell in enumerate(cells):
         for from_bottom in (False, True):
             for from_right in (False, True):
-                path = _cell_path(cell, from_bottom, from_right, goal, mask, sand, depth)
+                path = _cell_path(cell, from_bottom, from_right, goal, mask, sand, config)
                 gap = np.linalg.norm(path[0, :2] - position[:2])
                 if best is None or gap < best[0]:
                     best = (gap, index, path)
@@ -249,7 +262,7 @@ def plan_bcpp(
         remaining = list(cells)
         lifted = True
         while remaining:
-            chosen, path = _nearest_entry(remaining, position, goal, mask, sand, config.tool_depth)
+            chosen, path = _nearest_entry(remaining, position, goal, mask, sand, config)
             remaining.pop(chosen)
             if lifted or not _stays_in_goal(position, path[0], mask, sand):
                 if not lifted:

@@ -67,7 +67,9 @@ def test_action_moves_at_most_max_delta_per_axis(small_goals):
     obs, *_ = env.step(np.array([1.0, -1.0, 0.5], dtype=np.float32))
     moved = denormalise_position(obs["ee_pos"], env.config) - before
     np.testing.assert_allclose(moved, [0.04, -0.04, 0.02], atol=1e-6)
-    np.testing.assert_allclose(obs["ee_pos_prev"], env.core.observe()["ee_pos_prev"])
+    np.testing.assert_allclose(
+        denormalise_position(obs["ee_pos_prev"], env.config), before, atol=1e-6
+    )
 
 
 def test_start_lies_in_the_start_cuboid(small_goals):

@@ -23,9 +23,11 @@ def test_changed_share_of_goal_cells():
     mask[0, 1, 0] = True  # three goal cells
     final = np.full((1, 2, 2), H0)
     final[0, 0, 0] = H0 - 0.003  # changed
-    final[0, 0, 1] = H0 + 0.0005  # within tolerance: unchanged
+    final[0, 0, 1] = H0 + 0.00005  # within the 0.1 mm tolerance: unchanged
+    final[0, 1, 0] = H0 + 0.0005  # changed, but not by the coarse 1 mm tolerance
     final[0, 1, 1] = H0 - 0.01  # outside the goal area
-    assert changed_percent(final, mask, H0)[0] == pytest.approx(100 / 3)
+    assert changed_percent(final, mask, H0)[0] == pytest.approx(200 / 3)
+    assert changed_percent(final, mask, H0, tol=1e-3)[0] == pytest.approx(100 / 3)
 
 
 @pytest.mark.parametrize(

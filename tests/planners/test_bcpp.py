@@ -130,3 +130,17 @@ def test_strategy_horizon_is_the_plan_length_not_forty():
     strategy = BcppStrategy()
     strategy.reset(batch, {})
     assert strategy.horizon[0] == strategy.plans[0].expected_steps(0.04) > 40
+
+
+def test_overshoot_pushes_each_line_past_the_edge_to_the_surface():
+    goal = np.full(SAND.grid_shape, H0)
+    goal[10:14, 10:16] = H0 - 0.006
+    mask = goal < H0 - 1e-4
+    plain = plan_bcpp(goal, mask, np.array([0.1, 0.1, 0.1]), SAND)
+    pushed = plan_bcpp(goal, mask, np.array([0.1, 0.1, 0.1]), SAND, BcppConfig(overshoot=1))
+    exits = pushed.waypoints[np.isclose(pushed.waypoints[:, 2], H0)]
+    assert len(exits) == 2  # one per sweep line
+    line_ends = {0.11, 0.15}  # tool centres covering columns 10-11 and 14-15
+    for x, _, _ in exits:
+        assert min(abs(x - end) for end in line_ends) == pytest.approx(0.01)
+    assert len(pushed.waypoints) == len(plain.waypoints) + 2

@@ -1,0 +1,42 @@
+"""How fast `sandshape evaluate --method bcpp,rand` runs: 100 paired episodes per method.
+
+Runs the shipped test goals twice in one process, once one episode at a time (the baseline a
+naive harness would be) and once batched as the CLI does, and prints times, episodes per second
+and the speed-up. Target: the batched run finishes in under 30 s on 2 cores.
+
+    python benchmarks/evaluate_speed.py [--episodes 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from sandshape.evaluate import EvalConfig, evaluate
+from sandshape.goals import default_goal_set_path, load_goal_set
+
+
+def timed(goals, config: EvalConfig) -> float:
+    start = time.perf_counter()
+    evaluate("bcpp,rand", goals, config)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--batch-size", type=int, default=50)
+    args = parser.parse_args()
+    goals = load_goal_set(default_goal_set_path("test"))
+    evaluate("bcpp,rand", goals, EvalConfig(episodes=2, batch_size=2))  # compile the kernels
+    episodes = 2 * args.episodes  # paired: every episode runs once per method
+    baseline = timed(goals, EvalConfig(episodes=args.episodes, batch_size=1))
+    batched = timed(goals, EvalConfig(episodes=args.episodes, batch_size=args.batch_size))
+    print(f"one episode at a time: {baseline:.2f} s, {episodes / baseline:.1f} episodes/s")
+    print(f"batched (B={args.batch_size}): {batched:.2f} s, {episodes / batched:.1f} episodes/s")
+    print(f"evaluate_s={batched:.2f} episodes_per_s={episodes / batched:.1f} "
+          f"speedup_vs_unbatched={baseline / batched:.2f} target_met={batched < 30}")
+
+
+if __name__ == "__main__":
+    main()
