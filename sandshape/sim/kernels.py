@@ -60,14 +60,17 @@ def _flow(excess, limit, gives, takes):
 
     ``gives``: unstable pairs the higher cell gives to; ``takes``: unstable pairs the lower cell
     takes from (both >= 1). The base share ``excess / (1 + max(gives, takes))`` settles a lone
-    pair exactly at the limit, a column with eight lower neighbours too, and a pit fed by
-    several cells. Alone it lets a surplus trickle down a slope at the limit by halving each
-    sweep (many sweeps for a long tail); the over-relaxed share adds ``min(excess, limit) /
-    gives`` on top, which carries a surplus down such a slope whole, while a lone pair still
-    ends between level and its limit (never reversed). No cell gives more than
-    ``sum(excess) / gives <= max(excess)``, less than its own height, so none turns negative.
+    pair exactly at the limit in one sweep, and so a column with eight lower neighbours or a
+    pit fed from all sides. Alone it lets a surplus trickle down a slope at the limit by
+    halving every sweep, a long tail down to the tolerance. Where the lower cell is fed by at
+    most two cells (a slope, not a pit), ``min(excess, limit) / gives`` is added: the surplus
+    then rolls down such a slope whole, and a lone pair (or two feeding one) still ends
+    between level and its limit, never reversed. Pits get no extra share, so a collapsing hole
+    fills lowest at its centre. No cell gives more than ``sum(excess) / gives <= max(excess)``,
+    less than its height, so none turns negative.
     """
-    return (excess + min(excess, limit) / gives) / (1.0 + max(gives, takes))
+    extra = min(excess, limit) / gives if takes <= 2 else 0.0
+    return (excess + extra) / (1.0 + max(gives, takes))
 
 
 @njit(cache=True)
@@ -222,11 +225,12 @@ def footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols):
 def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
     """Push the sand above the tool bottom into the ring; mark touched cells as obstacles.
 
-    Returns the number of footprint cells the tool touches (bottom at or below the surface).
+    Returns the number of footprint cells the tool touches (bottom at or below the surface)
+    and whether any sand moved.
     """
     rows, cols = h.shape
     if i0 >= i1 or j0 >= j1:
-        return 0
+        return 0, False
     ri0 = max(i0 - 1, 0)
     ri1 = min(i1 + 1, rows)
     rj0 = max(j0 - 1, 0)
@@ -243,7 +247,7 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
                 obstacle[i, j] = True
                 touched += 1
     if excess <= 0.0:
-        return touched
+        return touched, False
     # weights: even share for the downward (pressing) part of the motion, forward share for the
     # horizontal part (positive dot product of the unit offset with the motion direction)
     total_w = 0.0
@@ -286,7 +290,7 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
             share = excess * (w / total_w)
             h[i, j] += share
             given += share
-    return touched
+    return touched, True
 
 
 @njit(cache=True)
@@ -352,6 +356,24 @@ def step_one(
         a_h = dxy / dist
         a_v = max(-dz, 0.0) / dist
     touched = 0
+    # pending relaxation: rectangle that may hold unstable pairs (empty: rows, 0, cols, 0)
+    r0 = rows
+    r1 = 0
+    c0 = cols
+    c1 = 0
+    if full_relax[b]:
+        r0 = 0
+        r1 = rows
+        c0 = 0
+        c1 = cols
+        full_relax[b] = False
+    q0 = fp[b, 0]
+    q1 = fp[b, 1]
+    p0 = fp[b, 2]
+    p1 = fp[b, 3]
+    i0, i1, j0, j1 = footprint(
+        px + dx / n_sub, py + dy / n_sub, size_x, size_y, nx_exact, ny_exact, cell, rows, cols
+    )
     for k in range(1, n_sub + 1):
         if k == n_sub:
             x = tx
@@ -363,45 +385,55 @@ def step_one(
             y = py + t * dy
             z = pz + t * dz
         # free the cells of the previous footprint: they may now collapse
-        q0 = fp[b, 0]
-        q1 = fp[b, 1]
-        p0 = fp[b, 2]
-        p1 = fp[b, 3]
+        freed = 0
         for i in range(q0, q1):
             for j in range(p0, p1):
-                ob[i, j] = False
-        i0, i1, j0, j1 = footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols)
-        touched = _displace(hb, ob, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell)
-        fp[b, 0] = i0
-        fp[b, 1] = i1
-        fp[b, 2] = j0
-        fp[b, 3] = j1
-        if full_relax[b]:
-            r0 = 0
-            r1 = rows
-            c0 = 0
-            c1 = cols
-            full_relax[b] = False
-        else:
-            # changed cells: previous footprint, new footprint and its ring; grow by one more
-            r0 = rows
-            r1 = 0
-            c0 = cols
-            c1 = 0
+                if ob[i, j]:
+                    freed += 1
+                    ob[i, j] = False
+        if k > 1:
+            i0, i1, j0, j1 = footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols)
+        touched, moved = _displace(hb, ob, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell)
+        same = q0 == i0 and q1 == i1 and p0 == j0 and p1 == j1
+        if moved or freed != touched or (not same and freed + touched > 0):
+            # cells that changed height or obstacle state: the previous footprint, the new one
+            # and its ring; grown by one more cell for the pairs they form
             if q0 < q1 and p0 < p1:
-                r0 = q0 - 1
-                r1 = q1 + 1
-                c0 = p0 - 1
-                c1 = p1 + 1
+                r0 = min(r0, q0 - 1)
+                r1 = max(r1, q1 + 1)
+                c0 = min(c0, p0 - 1)
+                c1 = max(c1, p1 + 1)
             if i0 < i1 and j0 < j1:
                 r0 = min(r0, i0 - 2)
                 r1 = max(r1, i1 + 2)
                 c0 = min(c0, j0 - 2)
                 c1 = max(c1, j1 + 2)
-        relax_region(
-            hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
-            limit_orth, limit_diag, tol, max_iter,
-        )  # fmt: skip
+        q0 = i0
+        q1 = i1
+        p0 = j0
+        p1 = j1
+        if k < n_sub:
+            # while the next sub-step keeps this footprint (the tool only sinks or rises within
+            # its cells), its sand joins this one's before the ring settles: one avalanche
+            t = (k + 1) / n_sub
+            i0, i1, j0, j1 = footprint(
+                px + t * dx, py + t * dy, size_x, size_y, nx_exact, ny_exact, cell, rows, cols
+            )
+            if i0 == q0 and i1 == q1 and j0 == p0 and j1 == p1:
+                continue
+        if r0 < r1 and c0 < c1:
+            relax_region(
+                hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
+                limit_orth, limit_diag, tol, max_iter,
+            )  # fmt: skip
+            r0 = rows
+            r1 = 0
+            c0 = cols
+            c1 = 0
+    fp[b, 0] = q0
+    fp[b, 1] = q1
+    fp[b, 2] = p0
+    fp[b, 3] = p1
     pos[b, 0] = tx
     pos[b, 1] = ty
     pos[b, 2] = tz

@@ -83,7 +83,8 @@ def test_vertical_press_leaves_a_hole_and_a_raised_ring_all_round():
     sim.step(np.array([[0.16, 0.16, 0.10]]))
     heights = sim.heights[0]
     assert not sim.in_sand()[0]
-    assert heights[15:17, 15:17].max() < CONFIG.h0 - 0.005
+    assert heights[15:17, 15:17].max() < CONFIG.h0 - 0.004
+    assert heights[15:17, 15:17].max() < heights[inner].min()  # a pit, lowest at its centre
     for side in (heights[13, 14:18], heights[18, 14:18], heights[14:18, 13], heights[14:18, 18]):
         assert side.min() > CONFIG.h0 + 0.001  # the rim stays raised all round
     assert slope_excess(heights, CONFIG) <= TOL

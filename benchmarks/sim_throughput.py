@@ -1,0 +1,130 @@
+"""Throughput of the sand simulator against the paper's reference sand model.
+
+Runs 40-step episodes of random tool moves (uniform increments of up to 4 cm per axis, the
+tool starting 2 cm above the sand over the central area, positions clipped to the box as an
+environment would) through ``SandSim`` at B = 1 and B = 256, and one 40-step episode of the same
+moves through the reference model (``../shared/bench/reference_model.py`` from the repository
+root, on its own 60 x 30 grid in mm, box-centred) in the same process. JIT compilation is
+excluded (a warm-up episode runs first).
+
+Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]``.
+The last line is ``ratio_b1=<x> ratio_b256=<y>``: sandshape env steps per second (one batched
+step of B boxes counts as B steps) over the reference model's steps per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sandshape.sim import SandConfig, SandSim
+
+STEPS = 40
+MAX_INCREMENT = 0.04  # m per axis per step
+REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "bench" / "reference_model.py"
+
+
+def random_moves(
+    rng: np.random.Generator, batch: int, config: SandConfig, steps: int = STEPS
+) -> np.ndarray:
+    """``(steps, batch, 3)`` tool positions [m] of one episode per box."""
+    width, depth = config.box_size
+    pos = np.column_stack(
+        [
+            rng.uniform(0.2 * width, 0.8 * width, batch),
+            rng.uniform(0.2 * depth, 0.8 * depth, batch),
+            np.full(batch, config.h0 + 0.02),
+        ]
+    )
+    moves = np.empty((steps, batch, 3))
+    for k in range(steps):
+        moves[k] = pos
+        pos = pos + rng.uniform(-MAX_INCREMENT, MAX_INCREMENT, (batch, 3))
+        pos[:, 0] = np.clip(pos[:, 0], 0.0, width)
+        pos[:, 1] = np.clip(pos[:, 1], 0.0, depth)
+        pos[:, 2] = np.clip(pos[:, 2], 0.0, config.h0 + 0.07)
+    return moves
+
+
+def time_sandshape(
+    config: SandConfig, batch: int, episodes: int, rng: np.random.Generator
+) -> tuple[float, float, float]:
+    """Env steps per second, share of steps with the tool in the sand, worst volume drift."""
+    sim = SandSim(config, batch)
+    sim.reset()
+    for pos in random_moves(rng, batch, config):  # warm-up: compile the kernels
+        sim.step(pos)
+    elapsed = 0.0
+    in_sand = 0
+    drift = 0.0
+    for _ in range(episodes):
+        sim.reset()
+        volume0 = sim.volume()
+        moves = random_moves(rng, batch, config)
+        start = time.perf_counter()
+        for pos in moves:
+            sim.step(pos)
+        elapsed += time.perf_counter() - start
+        # counted outside the timed loop: once per episode, the last step's contact only
+        in_sand += int(sim.in_sand().sum())
+        drift = max(drift, float(np.max(np.abs(sim.volume() - volume0) / volume0)))
+    return STEPS * batch * episodes / elapsed, in_sand / (batch * episodes), drift
+
+
+def load_reference():
+    spec = importlib.util.spec_from_file_location("reference_model", REFERENCE.resolve())
+    if spec is None or spec.loader is None or not REFERENCE.exists():
+        sys.exit(f"reference model not found at {REFERENCE.resolve()}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.ReferenceSandModel
+
+
+def time_reference(config: SandConfig, moves: np.ndarray) -> float:
+    """Steps per second of the reference model on the same moves (one box)."""
+    model = load_reference()()
+    width, depth = config.box_size
+    # box corner [m] -> box centre [mm]
+    x_mm = (moves[:, 0, 0] - width / 2) * 1000.0
+    y_mm = (moves[:, 0, 1] - depth / 2) * 1000.0
+    z_mm = moves[:, 0, 2] * 1000.0
+    model.step(float(x_mm[0]), float(y_mm[0]), float(z_mm[0]) + 100.0)  # warm-up, above sand
+    model.reset()
+    start = time.perf_counter()
+    for x, y, z in zip(x_mm, y_mm, z_mm, strict=True):
+        model.step(float(x), float(y), float(z))
+    return len(moves) / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes-b1", type=int, default=100)
+    parser.add_argument("--episodes-b256", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    config = SandConfig()
+    rng = np.random.default_rng(args.seed)
+
+    rate_b1, sand_b1, drift_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
+    print(
+        f"sandshape B=1:   {rate_b1:10.0f} env-steps/s  ({args.episodes_b1} episodes x {STEPS}"
+        f" steps; tool in sand at {100 * sand_b1:.0f}% of episode ends; volume drift"
+        f" {drift_b1:.1e})"
+    )
+    rate_b256, sand_b256, drift_b256 = time_sandshape(config, 256, args.episodes_b256, rng)
+    print(
+        f"sandshape B=256: {rate_b256:10.0f} env-steps/s  ({args.episodes_b256} episodes x"
+        f" {STEPS} steps x 256 boxes; volume drift {drift_b256:.1e})"
+    )
+    rate_ref = time_reference(config, random_moves(rng, 1, config))
+    print(f"reference 60x30: {rate_ref:10.1f} steps/s      (1 episode x {STEPS} steps, 1 box)")
+    print(f"ratio_b1={rate_b1 / rate_ref:.1f} ratio_b256={rate_b256 / rate_ref:.1f}")
+
+
+if __name__ == "__main__":
+    main()
