@@ -8,9 +8,10 @@ from sandshape.errors import ConfigError
 from sandshape.sim import kernels
 from sandshape.sim.config import SandConfig
 
-# Batches at least this large run the kernel on all CPU threads; smaller ones run serially,
-# where the thread pool's start-up would cost more than it saves.
-PARALLEL_MIN_BATCH = 8
+# Batches at least this large run the kernel on all CPU threads; smaller ones run serially:
+# a parallel region waits for its slowest thread, and on a busy machine (other processes on
+# the cores) that wait costs milliseconds, far more than a small batch takes serially.
+PARALLEL_MIN_BATCH = 128
 
 
 def whole_cells(length: float, cell_size: float) -> int:

@@ -1,0 +1,290 @@
+"""Plots of height maps: one map, several side by side, a planned path, a cross-section.
+
+Heights come in metres (as everywhere in sandshape) and are shown in mm; x and y axes are in
+cm on the cell-centred grid (cell ``(i, j)`` spans ``[j c, (j + 1) c] x [i c, (i + 1) c]``,
+row ``i`` = y pointing up). Figures are drawn with matplotlib's object-oriented API on the Agg
+canvas, so nothing here touches the global pyplot state or needs a display; matplotlib is
+imported inside the functions to keep ``import sandshape`` light.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from sandshape.errors import ConfigError
+from sandshape.sim.config import SandConfig
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+HEIGHT_CMAP = "viridis"
+SIGNED_CMAP = "RdBu_r"  # for maps with negative values (differences), centred on 0
+
+
+def _as_map(heights: np.ndarray) -> np.ndarray:
+    data = np.asarray(heights, dtype=np.float64)
+    if data.ndim != 2:
+        raise ConfigError(f"a height map must be 2-D (H, W), got shape {data.shape}")
+    return data
+
+
+def new_figure(figsize: tuple[float, float]) -> Figure:
+    """A matplotlib Figure on the Agg canvas (no pyplot, no display needed)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=figsize)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def save_figure(figure: Figure, path: Path | str, dpi: int = 100) -> Path:
+    """Write ``figure`` as a PNG (creating the folder); returns the path."""
+    path = Path(path)
+    if path.parent != Path():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=dpi, format="png")
+    return path
+
+
+def outline_segments(mask: np.ndarray, cell_cm: float) -> np.ndarray:
+    """``(N, 2, 2)`` line segments [cm] along the boundary of the True cells of ``mask``."""
+    mask = np.asarray(mask, dtype=bool)
+    padded = np.pad(mask, 1)
+    segments = []
+    # vertical edges: a cell differs from its left neighbour
+    rows, cols = np.nonzero(padded[1:-1, 1:] != padded[1:-1, :-1])
+    for i, j in zip(rows, cols, strict=True):
+        segments.append([[j * cell_cm, i * cell_cm], [j * cell_cm, (i + 1) * cell_cm]])
+    # horizontal edges: a cell differs from the one below
+    rows, cols = np.nonzero(padded[1:, 1:-1] != padded[:-1, 1:-1])
+    for i, j in zip(rows, cols, strict=True):
+        segments.append([[j * cell_cm, i * cell_cm], [(j + 1) * cell_cm, i * cell_cm]])
+    return np.asarray(segments, dtype=np.float64).reshape(-1, 2, 2)
+
+
+def plot_height_map(
+    heights: np.ndarray,
+    ax: Axes | None = None,
+    config: SandConfig | None = None,
+    tool_mask: np.ndarray | None = None,
+    title: str | None = None,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    colorbar: bool = True,
+    cmap: str | None = None,
+) -> Axes:
+    """Draw one height map (mm, colour bar) on ``ax`` (a new figure when None).
+
+    Parameters
+    ----------
+    heights : (H, W) array
+        Heights [m] (or a height difference [m]; maps with negative values get a diverging
+        colour map centred on 0 unless ``cmap`` is given).
+    ax : matplotlib Axes, optional
+        Where to draw; default a new 5 x 4 inch figure.
+    config : SandConfig, optional
+        Gives the cell size; default ``SandConfig()``.
+    tool_mask : (H, W) bool array, optional
+        Footprint to outline (white).
+    title : str, optional
+        Axes title.
+    vmin, vmax : float, optional
+        Colour range [mm]; default the data range.
+    colorbar : bool
+        Add a colour bar labelled in mm.
+    cmap : str, optional
+        Matplotlib colour map name.
+
+    Returns
+    -------
+    matplotlib.axes.Axes
+        The axes drawn on (``ax.figure`` is its figure).
+    """
+    data_mm = _as_map(heights) * 1000.0
+    cell_cm = (config or SandConfig()).cell_size * 100.0
+    if ax is None:
+        ax = new_figure((5.0, 4.0)).add_subplot()
+    signed = data_mm.size > 0 and float(np.nanmin(data_mm)) < 0.0
+    if cmap is None:
+        cmap = SIGNED_CMAP if signed else HEIGHT_CMAP
+    if signed and vmin is None and vmax is None:
+        bound = float(np.nanmax(np.abs(data_mm))) or 1.0
+        vmin, vmax = -bound, bound
+    rows, cols = data_mm.shape
+    image = ax.imshow(
+        data_mm,
+        origin="lower",
+        extent=(0.0, cols * cell_cm, 0.0, rows * cell_cm),
+        cmap=cmap,
+        vmin=vmin,
+        vmax=vmax,
+        interpolation="nearest",
+    )
+    if tool_mask is not None:
+        from matplotlib.collections import LineCollection
+
+        segments = outline_segments(tool_mask, cell_cm)
+        if len(segments):
+            ax.add_collection(LineCollection(segments, colors="white", linewidths=1.5))
+    ax.set_xlabel("x [cm]")
+    ax.set_ylabel("y [cm]")
+    if title:
+        ax.set_title(title)
+    if colorbar:
+        ax.figure.colorbar(image, ax=ax, label="difference [mm]" if signed else "height [mm]")
+    return ax
+
+
+def save_height_map_png(
+    path: Path | str,
+    heights: np.ndarray,
+    config: SandConfig | None = None,
+    tool_mask: np.ndarray | None = None,
+    title: str | None = None,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    figsize: tuple[float, float] = (5.0, 4.0),
+    dpi: int = 100,
+) -> Path:
+    """Write one height map as a PNG of ``figsize * dpi`` pixels; returns the path."""
+    figure = new_figure(figsize)
+    plot_height_map(heights, figure.add_subplot(), config, tool_mask, title, vmin=vmin, vmax=vmax)
+    figure.tight_layout()
+    return save_figure(figure, path, dpi)
+
+
+def plot_height_maps(
+    maps: Sequence[np.ndarray],
+    titles: Sequence[str] | None,
+    path: Path | str,
+    config: SandConfig | None = None,
+    tool_masks: Sequence[np.ndarray | None] | None = None,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    shared_scale: bool = False,
+    ncols: int | None = None,
+    suptitle: str | None = None,
+    panel_size: tuple[float, float] = (4.0, 3.4),
+    dpi: int = 100,
+) -> Path:
+    """Several height maps side by side (rows of ``ncols``), written to a PNG.
+
+    Each map gets its own colour bar. ``vmin``/``vmax`` [mm] fix one range for all;
+    ``shared_scale`` uses the joint range of the non-negative maps (before / after / goal
+    comparisons), leaving maps with negative values (differences) on their own signed scale.
+    Returns the path.
+    """
+    maps = [_as_map(m) for m in maps]
+    if not maps:
+        raise ConfigError("plot_height_maps needs at least one map")
+    titles = list(titles) if titles is not None else [None] * len(maps)
+    masks = list(tool_masks) if tool_masks is not None else [None] * len(maps)
+    if len(titles) != len(maps) or len(masks) != len(maps):
+        raise ConfigError("need one title and one tool mask (or None) per map")
+    if shared_scale and vmin is None and vmax is None:
+        plain = [m for m in maps if m.size and m.min() >= 0.0]
+        if plain:
+            vmin = min(float(m.min()) for m in plain) * 1000.0
+            vmax = max(float(m.max()) for m in plain) * 1000.0
+    ncols = ncols or min(len(maps), 4)
+    nrows = -(-len(maps) // ncols)
+    figure = new_figure((panel_size[0] * ncols, panel_size[1] * nrows))
+    axes = figure.subplots(nrows, ncols, squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= len(maps):
+            ax.set_axis_off()
+            continue
+        signed = maps[k].size and maps[k].min() < 0.0
+        plot_height_map(
+            maps[k],
+            ax,
+            config,
+            masks[k],
+            titles[k],
+            vmin=None if signed else vmin,
+            vmax=None if signed else vmax,
+        )
+    if suptitle:
+        figure.suptitle(suptitle)
+    figure.tight_layout()
+    return save_figure(figure, path, dpi)
+
+
+def plot_cross_section(
+    ax: Axes,
+    heights: np.ndarray | Sequence[np.ndarray],
+    config: SandConfig | None = None,
+    row: int | None = None,
+    column: int | None = None,
+    labels: Sequence[str] | None = None,
+    tool: tuple[float, float, float] | None = None,
+) -> Axes:
+    """Profile [mm] of one row (along x) or one column (along y) of one or more maps.
+
+    ``tool`` = ``(position along the cut [m], tool bottom z [m], tool width [m])`` draws the
+    end-effector as a grey bar. Default cut: the middle row.
+    """
+    stack = [_as_map(h) for h in (heights if isinstance(heights, list | tuple) else [heights])]
+    config = config or SandConfig()
+    cell_cm = config.cell_size * 100.0
+    rows, cols = stack[0].shape
+    if column is None:
+        row = rows // 2 if row is None else row
+        profiles = [h[row, :] for h in stack]
+        axis, where = "x", f"row {row} (y = {(row + 0.5) * cell_cm:.1f} cm)"
+    else:
+        profiles = [h[:, column] for h in stack]
+        axis, where = "y", f"column {column} (x = {(column + 0.5) * cell_cm:.1f} cm)"
+    centres = (np.arange(len(profiles[0])) + 0.5) * cell_cm
+    labels = list(labels) if labels is not None else [None] * len(stack)
+    for profile, label in zip(profiles, labels, strict=True):
+        ax.step(centres, profile * 1000.0, where="mid", label=label)
+    ax.axhline(config.h0 * 1000.0, color="grey", linestyle=":", linewidth=1, label="h0")
+    if tool is not None:
+        centre, bottom, width = tool
+        ax.bar(
+            centre * 100.0,
+            150.0,
+            width=width * 100.0,
+            bottom=bottom * 1000.0,
+            color="0.6",
+            alpha=0.6,
+            label="tool",
+        )
+        ax.set_ylim(0.0, max(float(np.max(profiles)) * 1000.0, config.h0 * 1000.0) * 1.25)
+    ax.set_xlabel(f"{axis} [cm]")
+    ax.set_ylabel("height [mm]")
+    ax.set_title(f"cross-section at {where}")
+    if any(label for label in labels):
+        ax.legend(loc="lower right", fontsize="small")
+    return ax
+
+
+def plot_plan(
+    heights: np.ndarray,
+    waypoints: np.ndarray,
+    start: np.ndarray | None,
+    config: SandConfig | None,
+    path: Path | str,
+    title: str = "planned end-effector path",
+    dpi: int = 100,
+) -> Path:
+    """A height map with a path of end-effector waypoints (box frame [m]) drawn over it."""
+    figure = new_figure((5.5, 4.5))
+    ax = plot_height_map(heights, figure.add_subplot(), config, title=title)
+    points = np.asarray(waypoints, dtype=np.float64).reshape(-1, 3)
+    if start is not None:
+        points = np.vstack([np.asarray(start, dtype=np.float64).reshape(1, 3), points])
+        ax.plot(points[0, 0] * 100.0, points[0, 1] * 100.0, "o", color="white", label="start")
+    ax.plot(points[:, 0] * 100.0, points[:, 1] * 100.0, "-", color="red", linewidth=1)
+    ax.plot(points[:, 0] * 100.0, points[:, 1] * 100.0, ".", color="red", markersize=3)
+    if start is not None:
+        ax.legend(loc="upper right", fontsize="small")
+    figure.tight_layout()
+    return save_figure(figure, path, dpi)
