@@ -40,3 +40,6 @@ app.command("evaluate")(evaluate)
 from sandshape.commands.goals import app as goals_app  # noqa: E402
 
 app.add_typer(goals_app, name="goals")
+from sandshape.commands.demo import demo  # noqa: E402
+
+app.command("demo")(demo)
