@@ -26,6 +26,11 @@ def observation_space(config: EnvConfig) -> spaces.Dict:
     )
 
 
+def action_space() -> spaces.Box:
+    """Commanded end-effector increments ``(dx, dy, dz)``, each in [-1, 1] of ``max_delta``."""
+    return spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+
+
 def normalise_position(pos: np.ndarray, config: EnvConfig) -> np.ndarray:
     """End-effector positions ``(..., 3)`` [m] to [-1, 1] over the workspace."""
     low, high = np.asarray(config.workspace_low), np.asarray(config.workspace_high)

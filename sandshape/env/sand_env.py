@@ -6,12 +6,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import HeightSource, ShapingCore
 from sandshape.env.episodes import EpisodeSpec, placed_goal, sample_episode
-from sandshape.env.observations import observation_space
+from sandshape.env.observations import action_space, observation_space
 from sandshape.goals import GoalSet, default_goal_set_path
 
 
@@ -57,7 +56,7 @@ class SandShapingEnv(gym.Env):
         self.goals = goals if goals is not None else load_default_goals(split)
         self.core = ShapingCore(self.config, 1, height_source)
         self.observation_space = observation_space(self.config)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.action_space = action_space()
         self.episode: EpisodeSpec | None = None
 
     def reset(

@@ -6,14 +6,13 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import HeightSource, ShapingCore
 from sandshape.env.episodes import placed_goal, sample_episode
-from sandshape.env.observations import observation_space
+from sandshape.env.observations import action_space, observation_space
 from sandshape.env.sand_env import load_default_goals, split_info
 from sandshape.goals import GoalSet
 
@@ -49,11 +48,7 @@ class SandShapingVecEnv(VecEnv):
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)
         self.core = ShapingCore(self.config, num_envs, height_source)
-        super().__init__(
-            num_envs,
-            observation_space(self.config),
-            spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32),
-        )
+        super().__init__(num_envs, observation_space(self.config), action_space())
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._actions = np.zeros((num_envs, 3))
         self._returns = np.zeros(num_envs)
