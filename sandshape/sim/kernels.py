@@ -236,6 +236,14 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
     rj0 = max(j0 - 1, 0)
     rj1 = min(j1 + 1, cols)
     n_ring = (ri1 - ri0) * (rj1 - rj0) - (i1 - i0) * (j1 - j0)
+    # The tool is in the sand when its bottom lies below the surface somewhere in or around its
+    # footprint. Then every footprint cell is an obstacle, also those already dug below the tool
+    # bottom: sand from the ring must not avalanche into the space the tool body fills.
+    surface = -math.inf
+    for i in range(ri0, ri1):
+        for j in range(rj0, rj1):
+            surface = max(surface, h[i, j])
+    immersed = z < surface
     excess = 0.0
     touched = 0
     for i in range(i0, i1):
@@ -246,6 +254,8 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
                     h[i, j] = z
                 obstacle[i, j] = True
                 touched += 1
+            elif immersed:
+                obstacle[i, j] = True
     if excess <= 0.0:
         return touched, False
     # weights: even share for the downward (pressing) part of the motion, forward share for the

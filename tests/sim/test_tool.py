@@ -201,3 +201,24 @@ def test_tool_above_the_sand_is_not_in_it():
     assert not sim.in_sand()[0]
     sim.step(np.array([[0.16, 0.16, CONFIG.h0 - 0.001]]))
     assert sim.in_sand()[0]
+
+
+def test_no_sand_ever_rises_into_the_tool():
+    """Sliding through its own trench, past berms, the tool body stays free of sand.
+
+    Regression: footprint cells already dug below the tool bottom were not obstacles, so the
+    berm avalanched into them and the tool ended up standing inside sand it never displaced.
+    """
+    rng = np.random.default_rng(5)
+    sim = SandSim(SandConfig(), batch_size=8)
+    sim.reset()
+    pos = np.column_stack([rng.uniform(0.1, 0.22, (8, 2)), np.full(8, 0.08)])
+    sim.step(pos)
+    for _ in range(120):
+        step = rng.uniform(-0.02, 0.02, (8, 3))
+        step[:, 2] *= 0.5
+        pos = np.clip(pos + step, [0.03, 0.03, 0.035], [0.29, 0.29, 0.08])
+        sim.step(pos)
+        mask = sim.tool_mask()
+        bottom = np.broadcast_to(sim.tool_pos[:, 2, None, None], mask.shape)
+        assert np.all(sim.heights[mask] <= bottom[mask] + 1e-12)
