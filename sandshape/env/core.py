@@ -119,7 +119,8 @@ class ShapingCore:
             ``(B,)`` bool, True where the horizon is reached.
         info : dict
             ``(B,)`` arrays: each reward term, ``d_hat_mm``, ``d_hat_outside_mm``,
-            ``distance_to_goal_m``, ``in_sand``.
+            ``distance_to_goal_m``, ``in_sand`` (bottom at or below a footprint cell's surface),
+            ``immersed`` (bottom below the sand in or around the footprint).
         """
         actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
         self.ee_prev = self.ee_pos.copy()
@@ -161,5 +162,6 @@ class ShapingCore:
             "d_hat_outside_mm": d_out,
             "distance_to_goal_m": distance,
             "in_sand": self.sim.in_sand(),
+            "immersed": self.sim.immersed(),
         }
         return shaping + movement, info

@@ -96,7 +96,7 @@ class Rollout:
     final: np.ndarray
     """``(B, H, W)`` heights at each episode's last step [m]."""
     in_sand: np.ndarray
-    """``(B, T)`` bool, tool in the sand after each step."""
+    """``(B, T)`` bool, tool immersed in the sand after each step."""
     horizon: np.ndarray
     """``(B,)`` episode lengths [steps]."""
 
@@ -116,7 +116,7 @@ def rollout(strategy: Strategy, batch: EpisodeBatch) -> Rollout:
         actions = strategy.act(obs)
         actions[t >= horizon] = 0.0
         obs, _, _, info = core.step(actions)
-        in_sand[:, t] = info["in_sand"]
+        in_sand[:, t] = info["immersed"]
         ending = horizon == t + 1
         final[ending] = core.sim.heights[ending]
     return Rollout(final, in_sand, horizon)

@@ -129,20 +129,36 @@ class SandSim:
     def tool_mask(self) -> np.ndarray:
         """``(B, H, W)`` bool footprint: cells whose centres lie inside the tool's xy rectangle
         (only the part inside the box; all False before the tool is placed)."""
+        return self._footprint_mask(grow=0)
+
+    def _footprint_mask(self, grow: int) -> np.ndarray:
+        """``(B, H, W)`` footprints grown by ``grow`` cells on every side."""
         rows, cols = self._config.grid_shape
         fp = self._footprints
         r = np.arange(rows)[None, :, None]
         c = np.arange(cols)[None, None, :]
         return (
-            (r >= fp[:, 0, None, None])
-            & (r < fp[:, 1, None, None])
-            & (c >= fp[:, 2, None, None])
-            & (c < fp[:, 3, None, None])
+            (r >= fp[:, 0, None, None] - grow)
+            & (r < fp[:, 1, None, None] + grow)
+            & (c >= fp[:, 2, None, None] - grow)
+            & (c < fp[:, 3, None, None] + grow)
         )
 
     def in_sand(self) -> np.ndarray:
         """``(B,)`` bool: the tool bottom is at or below the sand surface of a footprint cell."""
         return self._touched > 0
+
+    def immersed(self) -> np.ndarray:
+        """``(B,)`` bool: the tool bottom is below the sand surface in or around its footprint.
+
+        Unlike :meth:`in_sand`, a tool resting in the trench it dug itself (its footprint cells
+        just below its bottom, sand standing around it) still counts as in the sand.
+        """
+        fp = self._footprints
+        around = self._footprint_mask(grow=1)
+        placed = (fp[:, 1] > fp[:, 0]) & (fp[:, 3] > fp[:, 2])
+        surface = np.where(around, self._heights, -np.inf).max(axis=(1, 2))
+        return self.in_sand() | (placed & (self._pos[:, 2] < surface))
 
     # -- dynamics ------------------------------------------------------------------------
     def reset(

@@ -222,3 +222,14 @@ def test_no_sand_ever_rises_into_the_tool():
         mask = sim.tool_mask()
         bottom = np.broadcast_to(sim.tool_pos[:, 2, None, None], mask.shape)
         assert np.all(sim.heights[mask] <= bottom[mask] + 1e-12)
+
+
+def test_a_tool_in_its_own_trench_is_immersed_but_not_touching():
+    sim = SandSim(CONFIG, batch_size=1)
+    sim.reset()
+    place(sim, 0.16, 0.16, 0.05)
+    assert sim.in_sand()[0] and sim.immersed()[0]
+    sim.step(np.array([[0.16, 0.16, 0.052]]))  # lifted 2 mm, still inside its hole
+    assert not sim.in_sand()[0] and sim.immersed()[0]
+    sim.step(np.array([[0.16, 0.16, 0.09]]))  # above the rim: out of the sand
+    assert not sim.in_sand()[0] and not sim.immersed()[0]
