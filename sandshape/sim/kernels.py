@@ -222,6 +222,19 @@ def footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols):
 
 
 @njit(cache=True)
+def _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell):
+    """Share weight of ring cell (i, j): even for pressing, forward for the horizontal motion
+    (the positive dot product of its unit offset from the tool centre with the motion)."""
+    ox = (j + 0.5) * cell - x
+    oy = (i + 0.5) * cell - y
+    norm = math.sqrt(ox * ox + oy * oy)
+    dot = 0.0
+    if norm > 0.0:
+        dot = max((ox * ux + oy * uy) / norm, 0.0)
+    return a_v + a_h * dot
+
+
+@njit(cache=True)
 def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
     """Push the sand above the tool bottom into the ring; mark touched cells as obstacles.
 
@@ -265,13 +278,7 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
         for j in range(rj0, rj1):
             if i0 <= i < i1 and j0 <= j < j1:
                 continue
-            ox = (j + 0.5) * cell - x
-            oy = (i + 0.5) * cell - y
-            norm = math.sqrt(ox * ox + oy * oy)
-            dot = 0.0
-            if norm > 0.0:
-                dot = max((ox * ux + oy * uy) / norm, 0.0)
-            total_w += a_v + a_h * dot
+            total_w += _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell)
     uniform = not total_w > 0.0
     if uniform:
         # only walls ahead: sand cannot vanish, so spread it over the whole ring
@@ -287,16 +294,7 @@ def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
                 # the last ring cell takes the remainder, so the ring receives exactly `excess`
                 h[i, j] += excess - given
                 break
-            if uniform:
-                w = 1.0
-            else:
-                ox = (j + 0.5) * cell - x
-                oy = (i + 0.5) * cell - y
-                norm = math.sqrt(ox * ox + oy * oy)
-                dot = 0.0
-                if norm > 0.0:
-                    dot = max((ox * ux + oy * uy) / norm, 0.0)
-                w = a_v + a_h * dot
+            w = 1.0 if uniform else _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell)
             share = excess * (w / total_w)
             h[i, j] += share
             given += share
