@@ -34,8 +34,10 @@ def main() -> None:
     batched = timed(goals, EvalConfig(episodes=args.episodes, batch_size=args.batch_size))
     print(f"one episode at a time: {baseline:.2f} s, {episodes / baseline:.1f} episodes/s")
     print(f"batched (B={args.batch_size}): {batched:.2f} s, {episodes / batched:.1f} episodes/s")
-    print(f"evaluate_s={batched:.2f} episodes_per_s={episodes / batched:.1f} "
-          f"speedup_vs_unbatched={baseline / batched:.2f} target_met={batched < 30}")
+    print(
+        f"evaluate_s={batched:.2f} episodes_per_s={episodes / batched:.1f} "
+        f"speedup_vs_unbatched={baseline / batched:.2f} target_met={batched < 30}"
+    )
 
 
 if __name__ == "__main__":

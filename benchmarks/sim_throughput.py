@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.sim import SandConfig, SandSim
+from sandshape.sim.trajectories import random_tool_walk
 
 STEPS = 40
 MAX_INCREMENT = 0.04  # m per axis per step
@@ -32,23 +33,8 @@ REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "bench" / "r
 def random_moves(
     rng: np.random.Generator, batch: int, config: SandConfig, steps: int = STEPS
 ) -> np.ndarray:
-    """``(steps, batch, 3)`` tool positions [m] of one episode per box."""
-    width, depth = config.box_size
-    pos = np.column_stack(
-        [
-            rng.uniform(0.2 * width, 0.8 * width, batch),
-            rng.uniform(0.2 * depth, 0.8 * depth, batch),
-            np.full(batch, config.h0 + 0.02),
-        ]
-    )
-    moves = np.empty((steps, batch, 3))
-    for k in range(steps):
-        moves[k] = pos
-        pos = pos + rng.uniform(-MAX_INCREMENT, MAX_INCREMENT, (batch, 3))
-        pos[:, 0] = np.clip(pos[:, 0], 0.0, width)
-        pos[:, 1] = np.clip(pos[:, 1], 0.0, depth)
-        pos[:, 2] = np.clip(pos[:, 2], 0.0, config.h0 + 0.07)
-    return moves
+    """``(steps, batch, 3)`` tool positions [m] of one episode per box, inside the box."""
+    return random_tool_walk(rng, batch, steps, config, max_increment=MAX_INCREMENT)
 
 
 def time_sandshape(

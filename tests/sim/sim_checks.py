@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sandshape.sim import SandConfig
+from sandshape.sim.trajectories import random_tool_walk
 
 
 def slope_excess(
@@ -32,21 +33,5 @@ def slope_excess(
 
 
 def random_walk(rng: np.random.Generator, batch: int, steps: int, config: SandConfig) -> np.ndarray:
-    """``(steps, batch, 3)`` tool positions [m]: start 2 cm above the sand over the central
-    area, then uniform increments of up to 4 cm per axis, clipped like an environment would."""
-    width, depth = config.box_size
-    pos = np.column_stack(
-        [
-            rng.uniform(0.2 * width, 0.8 * width, batch),
-            rng.uniform(0.2 * depth, 0.8 * depth, batch),
-            np.full(batch, config.h0 + 0.02),
-        ]
-    )
-    out = np.empty((steps, batch, 3))
-    for k in range(steps):
-        out[k] = pos
-        pos = pos + rng.uniform(-0.04, 0.04, (batch, 3))
-        pos[:, 0] = np.clip(pos[:, 0], -0.02, width + 0.02)
-        pos[:, 1] = np.clip(pos[:, 1], -0.02, depth + 0.02)
-        pos[:, 2] = np.clip(pos[:, 2], -0.01, config.h0 + 0.07)
-    return out
+    """The tests' walk: the tool may leave the box by 2 cm and dip 1 cm below the floor."""
+    return random_tool_walk(rng, batch, steps, config, margin=0.02, z_min=-0.01)
