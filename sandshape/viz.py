@@ -288,3 +288,35 @@ def plot_plan(
         ax.legend(loc="upper right", fontsize="small")
     figure.tight_layout()
     return save_figure(figure, path, dpi)
+
+
+def height_map_rgb(
+    heights: np.ndarray,
+    h0: float,
+    tool_mask: np.ndarray | None = None,
+    goal_mask: np.ndarray | None = None,
+    span: float = 0.03,
+    scale: int = 8,
+) -> np.ndarray:
+    """A height map as an ``(H * scale, W * scale, 3)`` uint8 image, row 0 at the bottom.
+
+    Heights ``h0 +- span`` [m] map onto a diverging colour map (blue deeper, red higher); the goal
+    area's border is drawn black and the tool footprint white. Cheap enough for every frame.
+    """
+    import matplotlib
+
+    norm = np.clip((np.asarray(heights) - h0) / (2 * span) + 0.5, 0.0, 1.0)
+    rgb = matplotlib.colormaps["RdBu_r"](norm)[..., :3]
+    if goal_mask is not None:
+        edge = goal_mask & ~_eroded(goal_mask)
+        rgb[edge] = 0.5 * rgb[edge]
+    if tool_mask is not None:
+        rgb[tool_mask] = 1.0
+    image = np.kron(rgb, np.ones((scale, scale, 1)))
+    return (image[::-1] * 255).astype(np.uint8)
+
+
+def _eroded(mask: np.ndarray) -> np.ndarray:
+    from scipy import ndimage
+
+    return ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool), border_value=0)

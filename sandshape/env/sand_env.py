@@ -11,6 +11,7 @@ from sandshape.env.config import EnvConfig
 from sandshape.env.core import HeightSource, ShapingCore
 from sandshape.env.episodes import EpisodeSpec, placed_goal, sample_episode
 from sandshape.env.observations import action_space, observation_space
+from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet, default_goal_set_path
 
 
@@ -37,13 +38,16 @@ class SandShapingEnv(gym.Env):
         "train" or "test" when ``goals`` is not given.
     height_source : callable, optional
         Observed heights from the simulator (default: privileged).
+    render_mode : str, optional
+        ``"rgb_array"``: :meth:`render` returns the height map (blue deeper, red higher than
+        the flat bed), the goal area's border darkened and the tool footprint white.
 
     Notes
     -----
     ``reset(options={"episode": EpisodeSpec})`` starts a given episode instead of a random one.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -51,7 +55,11 @@ class SandShapingEnv(gym.Env):
         goals: GoalSet | None = None,
         split: str = "train",
         height_source: HeightSource | None = None,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)
         self.core = ShapingCore(self.config, 1, height_source)
@@ -74,6 +82,18 @@ class SandShapingEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         obs, reward, truncated, info = self.core.step(np.asarray(action)[None])
         return _unbatch(obs), float(reward[0]), False, bool(truncated[0]), split_info(info, 0)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        from sandshape.viz import height_map_rgb
+
+        return height_map_rgb(
+            self.core.sim.heights[0],
+            self.config.sand.h0,
+            self.core.sim.tool_mask()[0],
+            self.core.goal_mask[0],
+        )
 
 
 def _unbatch(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -48,6 +48,7 @@ class SandShapingVecEnv(VecEnv):
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)
         self.core = ShapingCore(self.config, num_envs, height_source)
+        self.render_mode = None
         super().__init__(num_envs, observation_space(self.config), action_space())
         self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._actions = np.zeros((num_envs, 3))

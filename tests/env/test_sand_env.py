@@ -90,3 +90,18 @@ def test_info_reports_every_reward_term(small_goals):
     assert reward == pytest.approx(info["reward_shaping"] + info["reward_movement"])
     for key in ("d_hat_mm", "d_hat_outside_mm", "distance_to_goal_m", "in_sand"):
         assert key in info
+
+
+def test_gymnasium_env_checker_with_rendering(small_goals):
+    gym_check_env(SandShapingEnv(goals=small_goals, render_mode="rgb_array"))
+
+
+def test_render_shows_the_goal_border_and_the_tool(small_goals):
+    env = SandShapingEnv(goals=small_goals, render_mode="rgb_array")
+    env.reset(seed=0, options={"episode": EpisodeSpec(0, (0, 0), np.array([0.16, 0.16, 0.07]))})
+    frame = env.render()
+    assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8
+    assert (frame == 255).all(axis=-1).sum() == 4 * 64  # the 2 x 2 footprint, 8 px per cell
+    assert SandShapingEnv(goals=small_goals).render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        SandShapingEnv(goals=small_goals, render_mode="human")
