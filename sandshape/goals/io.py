@@ -154,31 +154,36 @@ def default_goal_set_path(split: str) -> Path:
     return path
 
 
-def _open_npz(path: Path) -> dict[str, np.ndarray]:
+def _load_numpy(path: Path, kind: str):
+    """``np.load`` without pickles; every failure becomes one GoalFileError line."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return {name: data[name] for name in data.files}
+        loaded = np.load(path, allow_pickle=False)
+        if isinstance(loaded, np.lib.npyio.NpzFile):
+            with loaded:
+                return {name: loaded[name] for name in loaded.files}
+        return loaded
     except ValueError as err:
         if "pickle" in str(err).lower() or "object" in str(err).lower():
             raise GoalFileError(
                 f"{path}: holds a pickled/object array, which sandshape never loads"
             ) from None
-        raise GoalFileError(f"{path}: not a readable .npz file ({err})") from None
+        raise GoalFileError(f"{path}: not a readable {kind} file ({err})") from None
     except (zipfile.BadZipFile, OSError, EOFError) as err:
-        raise GoalFileError(f"{path}: corrupt or unreadable .npz file ({err})") from None
+        raise GoalFileError(f"{path}: corrupt or unreadable {kind} file ({err})") from None
+
+
+def _open_npz(path: Path) -> dict[str, np.ndarray]:
+    data = _load_numpy(path, ".npz")
+    if not isinstance(data, dict):
+        raise GoalFileError(f"{path}: not a .npz archive (it holds a single .npy array)")
+    return data
 
 
 def _open_npy(path: Path) -> np.ndarray:
-    try:
-        return np.load(path, allow_pickle=False)
-    except ValueError as err:
-        if "pickle" in str(err).lower() or "object" in str(err).lower():
-            raise GoalFileError(
-                f"{path}: holds a pickled/object array, which sandshape never loads"
-            ) from None
-        raise GoalFileError(f"{path}: not a readable .npy file ({err})") from None
-    except (OSError, EOFError) as err:
-        raise GoalFileError(f"{path}: corrupt or unreadable .npy file ({err})") from None
+    data = _load_numpy(path, ".npy")
+    if isinstance(data, dict):
+        raise GoalFileError(f"{path}: a .npz archive named .npy; rename it to .npz")
+    return data
 
 
 def _open_text(path: Path) -> np.ndarray:
