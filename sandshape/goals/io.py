@@ -163,6 +163,9 @@ def _load_numpy(path: Path, kind: str):
                 return {name: loaded[name] for name in loaded.files}
         return loaded
     except ValueError as err:
+        # np.load takes anything that is neither .npy nor a zip archive for a pickle
+        if not _has_numpy_magic(path):
+            raise GoalFileError(f"{path}: not a NumPy {kind} file") from None
         if "pickle" in str(err).lower() or "object" in str(err).lower():
             raise GoalFileError(
                 f"{path}: holds a pickled/object array, which sandshape never loads"
@@ -170,6 +173,12 @@ def _load_numpy(path: Path, kind: str):
         raise GoalFileError(f"{path}: not a readable {kind} file ({err})") from None
     except (zipfile.BadZipFile, OSError, EOFError) as err:
         raise GoalFileError(f"{path}: corrupt or unreadable {kind} file ({err})") from None
+
+
+def _has_numpy_magic(path: Path) -> bool:
+    with open(path, "rb") as handle:
+        head = handle.read(6)
+    return head.startswith(b"PK") or head == b"\x93NUMPY"
 
 
 def _open_npz(path: Path) -> dict[str, np.ndarray]:

@@ -161,6 +161,20 @@ def test_broken_files(tmp_path):
         load_goal(tmp_path)
 
 
+def test_non_numpy_and_misnamed_files_are_named(tmp_path):
+    (tmp_path / "text.npy").write_text("0.06 0.05\n")
+    with pytest.raises(GoalFileError, match="not a NumPy .npy file"):
+        load_goal(tmp_path / "text.npy")
+    np.save(tmp_path / "single.npy", np.full((32, 32), 0.06))
+    (tmp_path / "single.npy").rename(tmp_path / "single.npz")
+    with pytest.raises(GoalFileError, match="not a .npz archive"):
+        load_goal(tmp_path / "single.npz")
+    np.savez(tmp_path / "archive.npz", heights=np.full((32, 32), 0.05))
+    (tmp_path / "archive.npz").rename(tmp_path / "archive.npy")
+    with pytest.raises(GoalFileError, match="rename it to .npz"):
+        load_goal(tmp_path / "archive.npy")
+
+
 def test_npz_grid_must_match_config(tmp_path):
     path = generate_goal_set("rectangle", 1, seed=0).save(tmp_path / "s.npz")
     with pytest.raises(GoalFileError, match="cell_size"):
