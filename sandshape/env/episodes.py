@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.goals import GoalSet, place_goal, random_shift
+from sandshape.errors import ConfigError
+from sandshape.goals import GoalSet, goal_mask, place_goal, random_shift
 
 
 @dataclass(frozen=True)
@@ -56,3 +57,30 @@ def placed_goal(goals: GoalSet, spec: EpisodeSpec, config: EnvConfig) -> np.ndar
     return place_goal(
         goals.heights[spec.goal_index], spec.shift, config.sand.h0, window=config.goal_window
     )
+
+
+def check_placeable(goals: GoalSet, config: EnvConfig) -> None:
+    """Raise ConfigError unless every goal fits the central window under every shift.
+
+    Checked once up front, so that a bad goal fails before any episode runs, with its index.
+    """
+    masks = goal_mask(goals.heights, config.sand.h0)
+    rows, cols = config.sand.grid_shape
+    lo_r, lo_c = (rows - config.goal_window) // 2, (cols - config.goal_window) // 2
+    margin = config.max_shift
+    inner = np.zeros((rows, cols), dtype=bool)
+    inner[
+        lo_r + margin : lo_r + config.goal_window - margin,
+        lo_c + margin : lo_c + config.goal_window - margin,
+    ] = True
+    outside = (masks & ~inner).any(axis=(1, 2))
+    if outside.any():
+        index = int(np.flatnonzero(outside)[0])
+        rows_used = np.flatnonzero(masks[index].any(axis=1))
+        cols_used = np.flatnonzero(masks[index].any(axis=0))
+        raise ConfigError(
+            f"goal {index} (rows {rows_used[0]}-{rows_used[-1]}, cols {cols_used[0]}-"
+            f"{cols_used[-1]}) does not stay inside the central {config.goal_window} x "
+            f"{config.goal_window} cells under a +-{margin}-cell shift; "
+            f"{int(outside.sum())} of {len(goals)} goals are too large or off-centre"
+        )

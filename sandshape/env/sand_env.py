@@ -9,7 +9,7 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import HeightSource, ShapingCore
-from sandshape.env.episodes import EpisodeSpec, placed_goal, sample_episode
+from sandshape.env.episodes import EpisodeSpec, check_placeable, placed_goal, sample_episode
 from sandshape.env.observations import action_space, observation_space
 from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet, default_goal_set_path
@@ -62,6 +62,7 @@ class SandShapingEnv(gym.Env):
         self.render_mode = render_mode
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)
+        check_placeable(self.goals, self.config)
         self.core = ShapingCore(self.config, 1, height_source)
         self.observation_space = observation_space(self.config)
         self.action_space = action_space()

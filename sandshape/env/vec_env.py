@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepRetu
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import HeightSource, ShapingCore
-from sandshape.env.episodes import placed_goal, sample_episode
+from sandshape.env.episodes import check_placeable, placed_goal, sample_episode
 from sandshape.env.observations import action_space, observation_space
 from sandshape.env.sand_env import load_default_goals, split_info
 from sandshape.goals import GoalSet
@@ -47,6 +47,7 @@ class SandShapingVecEnv(VecEnv):
     ) -> None:
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)
+        check_placeable(self.goals, self.config)
         self.core = ShapingCore(self.config, num_envs, height_source)
         self.render_mode = None
         super().__init__(num_envs, observation_space(self.config), action_space())

@@ -13,7 +13,7 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import ShapingCore
-from sandshape.env.episodes import paired_episode, placed_goal
+from sandshape.env.episodes import check_placeable, paired_episode, placed_goal
 from sandshape.env.rewards import shaping_distance
 from sandshape.errors import ConfigError
 from sandshape.evaluate import metrics
@@ -206,6 +206,7 @@ def evaluate(
     names = parse_methods(methods) if isinstance(methods, str) else parse_methods(",".join(methods))
     config = config or EvalConfig()
     env_config = env_config or EnvConfig(sand=_sand_of(goals))
+    check_placeable(goals, env_config)
     chunk = min(config.batch_size, -(-config.episodes // config.workers))
     chunks = [
         np.arange(s, min(s + chunk, config.episodes)) for s in range(0, config.episodes, chunk)

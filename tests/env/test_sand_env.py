@@ -105,3 +105,15 @@ def test_render_shows_the_goal_border_and_the_tool(small_goals):
     assert SandShapingEnv(goals=small_goals).render() is None
     with pytest.raises(ValueError, match="render_mode"):
         SandShapingEnv(goals=small_goals, render_mode="human")
+
+
+def test_goals_that_cannot_be_placed_are_refused_up_front(small_goals):
+    from sandshape.errors import ConfigError
+    from sandshape.goals import GoalSet
+
+    heights = np.full((1, 32, 32), 0.06)
+    heights[0, 3:12, 3:12] = 0.055  # in the corner: a -3 shift leaves the central window
+    corner = GoalSet(heights, ["user"], [-1], [{}], 0.01, 0.06)
+    with pytest.raises(ConfigError, match="goal 0 .* central 26 x 26 cells under a \\+-3-cell"):
+        SandShapingEnv(goals=corner)
+    SandShapingEnv(goals=corner, config=EnvConfig(max_shift=0, goal_window=32))
