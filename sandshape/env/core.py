@@ -88,9 +88,7 @@ class ShapingCore:
         h0 = self.config.sand.h0
         self.goal[index] = goals
         self.goal_mask[index] = compute_goal_mask(goals, h0)
-        self._goal_points[index] = rw.goal_area_points(
-            self.goal[index], self.goal_mask[index], self.config.sand.cell_size
-        )
+        self._goal_points[index] = rw.goal_area_points(self.goal[index], self.config.sand.cell_size)
         start = np.clip(ee_start, self._low, self._high)
         self.ee_pos[index] = start
         self.ee_prev[index] = start

@@ -30,7 +30,7 @@ def outside_distance(goal: np.ndarray, heights: np.ndarray, goal_mask: np.ndarra
     return total / np.maximum(outside.sum(axis=(1, 2)), 1) * M_TO_MM
 
 
-def goal_area_points(goal: np.ndarray, goal_mask: np.ndarray, cell_size: float) -> np.ndarray:
+def goal_area_points(goal: np.ndarray, cell_size: float) -> np.ndarray:
     """Cell-centre points ``(B, H, W, 3)`` [m] of the goal surface (x, y, h_g)."""
     batch, rows, cols = goal.shape
     ys = (np.arange(rows) + 0.5) * cell_size

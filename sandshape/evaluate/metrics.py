@@ -60,7 +60,7 @@ def execution_steps(
         ``(B,)`` int steps.
     """
     in_sand = np.asarray(in_sand, dtype=bool)
-    batch, horizon = in_sand.shape
+    horizon = in_sand.shape[1]
     if lengths is not None:
         in_sand = in_sand & (np.arange(horizon)[None] < np.asarray(lengths)[:, None])
     steps = np.arange(1, horizon + 1)[None]

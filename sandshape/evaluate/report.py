@@ -180,7 +180,6 @@ def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> 
     directory.mkdir(parents=True, exist_ok=True)
     written = []
     first = evaluation.results[evaluation.methods[0]]
-    extent_cm = None
     for episode, (goal, _) in sorted(first.snapshots.items()):
         rows = len(evaluation.methods)
         fig, axes = plt.subplots(rows, 3, figsize=(10, 3.1 * rows), squeeze=False)

@@ -65,7 +65,7 @@ def test_progressive_reward_rewards_only_new_bests_and_penalises_new_damage():
 def test_movement_reward_has_a_gradient_towards_the_goal():
     goal = _goal()
     mask = goal < H0 - 1e-4
-    points = rw.goal_area_points(goal, mask, 0.01)
+    points = rw.goal_area_points(goal, 0.01)
     heights_above = np.array([0.2, 0.1, 0.05, 0.02])
     ee = np.stack([np.full(4, 0.015), np.full(4, 0.015), H0 - 0.01 + heights_above], axis=1)
     distance = rw.distance_to_goal_area(ee, points, np.repeat(mask, 4, axis=0))
@@ -80,7 +80,7 @@ def test_movement_reward_has_a_gradient_towards_the_goal():
 def test_movement_reward_outside_the_goal_area_is_negative():
     goal = _goal()
     mask = goal < H0 - 1e-4
-    points = rw.goal_area_points(goal, mask, 0.01)
+    points = rw.goal_area_points(goal, 0.01)
     ee = np.array([[0.025 + 0.1, 0.025, H0 - 0.01]])  # 10 cm right of the pit's edge cell
     distance = rw.distance_to_goal_area(ee, points, mask)
     assert distance[0] == pytest.approx(0.1)
