@@ -11,10 +11,12 @@ from sandshape.commands import user_errors
 
 @user_errors
 def evaluate(
-    method: str = typer.Option(
-        "bcpp,rand",
+    method: list[str] = typer.Option(
+        ["bcpp,rand"],
         "--method",
-        help="Comma-separated methods; the first is tested against each other one.",
+        help="Methods, case-insensitive: NAME, NAME:KEY=VALUE,... (strategy options) or rl:PATH; "
+        "several separated by ',' or ';', or --method repeated. The first is tested against "
+        "each other one.",
     ),
     goals: Path = typer.Option(
         None, "--goals", help="Goal set file; default the shipped test set goals/test.npz."
@@ -33,9 +35,11 @@ def evaluate(
 
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
+    from sandshape.evaluate.methods import check_methods
     from sandshape.goals import default_goal_set_path, load_goal_set
 
     names = parse_methods(method)
+    check_methods(names)
     config = EvalConfig(episodes=episodes, seed=seed, batch_size=batch_size, workers=workers)
     goal_set = load_goal_set(goals if goals is not None else default_goal_set_path("test"))
     result = run_evaluation(names, goal_set, config, progress=progress)

@@ -43,6 +43,11 @@ def plan(
         "--plot",
         help="PNG of goal, result and difference (with --simulate) or of the planned path.",
     ),
+    method: str = typer.Option(
+        "bcpp",
+        "--method",
+        help="B-CPP with options, e.g. bcpp:tool_depth=lowest,overshoot=1.",
+    ),
 ) -> None:
     """Plan B-CPP for a goal: regions, waypoints, path length and expected steps."""
     import numpy as np
@@ -50,18 +55,24 @@ def plan(
     from rich.table import Table
 
     from sandshape.env.config import EnvConfig
-    from sandshape.goals import load_goal
+    from sandshape.evaluate.methods import MethodSpec, make_strategy
+    from sandshape.goals import load_goal, sand_config_for
     from sandshape.planners import plan_bcpp
-    from sandshape.sim.config import SandConfig
 
+    spec = MethodSpec.parse(method)
+    if spec.name != "bcpp":
+        raise ConfigError(
+            f"plan makes B-CPP plans: --method must be bcpp[:options], got {method!r}"
+        )
+    strategy = make_strategy(spec)
     target = load_goal(goal, index=index)
-    sand = SandConfig(grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0)
+    sand = sand_config_for(target)
     env = EnvConfig(sand=sand)
     box_x, box_y = sand.box_size
     origin = np.array(
         parse_point(start) if start else (box_x / 2, box_y / 2, sand.h0 + env.start_clearance)
     )
-    coverage = plan_bcpp(target.heights, target.mask(), origin, sand)
+    coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
     console = Console()
     table = Table(title=f"B-CPP plan for {goal.name} ({target.family})")
     for column in ("region", "centroid x, y [cm]", "goal cells", "B-cells", "waypoints"):
@@ -85,7 +96,7 @@ def plan(
     out.write_text(json.dumps({**coverage.to_dict(), "expected_steps": steps}, indent=1) + "\n")
     console.print(f"waypoints written to {out}")
     if simulate:
-        _simulate(target, env, origin, plot, console)
+        _simulate(target, env, origin, plot, console, strategy)
     elif plot:
         from sandshape.viz import plot_plan
 
@@ -93,17 +104,16 @@ def plan(
         console.print(f"plan plot written to {plot}")
 
 
-def _simulate(target, env, origin, plot, console) -> None:
+def _simulate(target, env, origin, plot, console, strategy) -> None:
     import numpy as np
 
     from sandshape.evaluate.harness import episode_metrics, rollout
-    from sandshape.planners import BcppStrategy
     from sandshape.planners.base import EpisodeBatch
 
     batch = EpisodeBatch(
         target.heights[None], target.mask()[None], origin[None], env, (np.random.default_rng(0),)
     )
-    result = rollout(BcppStrategy(), batch)
+    result = rollout(strategy, batch)
     values = episode_metrics(batch, result)
     console.print(
         f"simulated: Height Diff {values['height_diff_mm'][0]:.2f} mm, "

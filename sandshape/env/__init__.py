@@ -1,28 +1,68 @@
-"""The shaping environment: Gymnasium env, batched VecEnv, rewards and observations."""
+"""The shaping environment: Gymnasium env, batched vector envs, rewards and observations.
 
-import gymnasium as gym
+Nothing here imports torch or Stable-Baselines3: :class:`SandShapingVecEnv` (an SB3 ``VecEnv``)
+is loaded from :mod:`sandshape.env.vec_env` the first time it is used.
+"""
 
-from sandshape.env.config import EnvConfig, HeightSourceKind, RewardConfig, ShapingReward
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from sandshape.env.config import EnvConfig, RewardConfig, ShapingReward
 from sandshape.env.core import ShapingCore
+from sandshape.env.embodiment import (
+    EMBODIMENTS,
+    Embodiment,
+    KinematicEmbodiment,
+    make_embodiment,
+    register_embodiment,
+)
 from sandshape.env.episodes import EpisodeSpec, paired_episode, sample_episode
+from sandshape.env.height_source import (
+    HEIGHT_SOURCES,
+    HeightSource,
+    PrivilegedHeights,
+    make_height_source,
+    register_height_source,
+)
 from sandshape.env.sand_env import SandShapingEnv
-from sandshape.env.vec_env import SandShapingVecEnv
+from sandshape.env.vector import SandShapingVectorEnv
+from sandshape.gym_registration import ENV_ID
 
-ENV_ID = "sandshape/SandShaping-v0"
+if TYPE_CHECKING:  # for IDEs and type checkers; at run time loaded on first use
+    from sandshape.env.vec_env import SandShapingVecEnv
 
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="sandshape.env.sand_env:SandShapingEnv")
+
+def __getattr__(name: str):
+    # SandShapingVecEnv subclasses SB3's VecEnv, and SB3 imports torch: keep it off the import
+    # path of everyone who only needs the Gymnasium env or the evaluation harness.
+    if name == "SandShapingVecEnv":
+        from sandshape.env.vec_env import SandShapingVecEnv
+
+        return SandShapingVecEnv
+    raise AttributeError(f"module 'sandshape.env' has no attribute {name!r}")
+
 
 __all__ = [
+    "EMBODIMENTS",
     "ENV_ID",
+    "HEIGHT_SOURCES",
+    "Embodiment",
     "EnvConfig",
     "EpisodeSpec",
-    "HeightSourceKind",
+    "HeightSource",
+    "KinematicEmbodiment",
+    "PrivilegedHeights",
     "RewardConfig",
     "SandShapingEnv",
     "SandShapingVecEnv",
+    "SandShapingVectorEnv",
     "ShapingCore",
     "ShapingReward",
+    "make_embodiment",
+    "make_height_source",
     "paired_episode",
+    "register_embodiment",
+    "register_height_source",
     "sample_episode",
 ]

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from enum import Enum
 
+from sandshape.env.embodiment import EMBODIMENTS
+from sandshape.env.height_source import HEIGHT_SOURCES
 from sandshape.errors import ConfigError
+from sandshape.goals.goal import MAX_SHIFT, PLACEMENT_WINDOW
 from sandshape.sim.config import SandConfig
+
+
+def is_integer(value: object) -> bool:
+    """Whether ``value`` is an integer (a bool or 2.5 is not; 3.0 is not either)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 class ShapingReward(str, Enum):
@@ -16,13 +25,6 @@ class ShapingReward(str, Enum):
     """``alpha_c * (d_{t-1} - d_t)``: every improvement and every setback counts."""
     PROGRESSIVE = "progressive"
     """New best distance is rewarded; new damage outside the goal area is penalised."""
-
-
-class HeightSourceKind(str, Enum):
-    """Where the observed height map comes from."""
-
-    PRIVILEGED = "privileged"
-    """The simulator's own heights ``H^P``."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +59,7 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """One shaping episode with the kinematic end-effector.
+    """One shaping episode: box, horizon, action scale, rewards, what is observed, which robot.
 
     Parameters
     ----------
@@ -82,8 +84,14 @@ class EnvConfig:
         Side of the central window the goal must stay in [cells].
     height_diff_scale_mm : float
         ``H_g - H_c`` is divided by this [mm] and clipped to [-1, 1] in the observation.
-    height_source : HeightSourceKind
-        Which height map the agent observes.
+    height_source : str
+        Which height map the agent observes, a name registered with
+        :func:`~sandshape.env.height_source.register_height_source` ("privileged": the
+        simulator's own heights).
+    robot : str
+        What moves the tool, a name registered with
+        :func:`~sandshape.env.embodiment.register_embodiment` ("kinematic": exactly to the
+        commanded position).
     """
 
     sand: SandConfig = field(default_factory=SandConfig)
@@ -93,13 +101,21 @@ class EnvConfig:
     start_size: tuple[float, float, float] = (0.30, 0.30, 0.05)
     start_clearance: float = 0.02
     workspace_height: float = 0.16
-    max_shift: int = 3
-    goal_window: int = 26
+    max_shift: int = MAX_SHIFT
+    goal_window: int = PLACEMENT_WINDOW
     height_diff_scale_mm: float = 25.0
-    height_source: HeightSourceKind = HeightSourceKind.PRIVILEGED
+    height_source: str = "privileged"
+    robot: str = "kinematic"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "height_source", HeightSourceKind(self.height_source))
+        for name in ("max_steps", "max_shift", "goal_window"):
+            if not is_integer(getattr(self, name)):
+                raise ConfigError(f"{name} must be an integer, got {getattr(self, name)!r}")
+        for name, registry in (("height_source", HEIGHT_SOURCES), ("robot", EMBODIMENTS)):
+            value = getattr(self, name)
+            value = registry.normalise(getattr(value, "value", value))
+            registry.entry_point(value)  # unknown -> ConfigError naming the choices
+            object.__setattr__(self, name, value)
         box_x, box_y = self.sand.box_size
         top = self.sand.h0 + self.start_clearance + self.start_size[2]
         checks = [

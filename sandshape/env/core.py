@@ -1,34 +1,30 @@
 """The batched shaping dynamics that the Gymnasium env, the VecEnv and the harness all share.
 
 One :class:`ShapingCore` advances B independent episodes with a single simulator call per step:
-kinematic end-effector, goal bookkeeping, observations and rewards, all as (B, ...) arrays.
+the embodiment moves the tools, then goal bookkeeping, observations and rewards follow, all as
+(B, ...) arrays.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Sequence
 
 import numpy as np
 
 from sandshape.env import rewards as rw
-from sandshape.env.config import EnvConfig, HeightSourceKind
+from sandshape.env.config import EnvConfig
+from sandshape.env.embodiment import Embodiment, make_embodiment
+from sandshape.env.height_source import HeightSource, make_height_source
 from sandshape.env.observations import build_observation
-from sandshape.goals import goal_mask as compute_goal_mask
+from sandshape.errors import ConfigError
+from sandshape.goals.goal import goal_mask as compute_goal_mask
 from sandshape.sim import SandSim
 
-HeightSource = Callable[[SandSim], np.ndarray]
-"""Maps the simulator to the observed heights ``(B, H, W)`` [m]."""
 
-
-def privileged_heights(sim: SandSim) -> np.ndarray:
-    """``H^P``: the simulator's own heights."""
-    return sim.heights
-
-
-def make_height_source(kind: HeightSourceKind) -> HeightSource:
-    """The height source for ``kind``."""
-    sources = {HeightSourceKind.PRIVILEGED: privileged_heights}
-    return sources[HeightSourceKind(kind)]
+def default_rngs(index: np.ndarray) -> list[np.random.Generator]:
+    """Generators for a reset that was given none: fixed, one per batch item, so that a run
+    without explicit seeds is still reproducible."""
+    return [np.random.default_rng([0, int(i)]) for i in index]
 
 
 class ShapingCore:
@@ -40,17 +36,24 @@ class ShapingCore:
         Episode, action and reward settings.
     batch_size : int
         Number of boxes B.
-    height_source : callable, optional
-        Observed heights from the simulator; default from ``config.height_source``.
+    height_source : HeightSource, optional
+        What the agent observes; default built from ``config.height_source``.
+    embodiment : Embodiment, optional
+        What moves the tools; default built from ``config.robot``.
     """
 
     def __init__(
-        self, config: EnvConfig, batch_size: int, height_source: HeightSource | None = None
+        self,
+        config: EnvConfig,
+        batch_size: int,
+        height_source: HeightSource | None = None,
+        embodiment: Embodiment | None = None,
     ) -> None:
         self.config = config
         self.batch_size = batch_size
         self.sim = SandSim(config.sand, batch_size=batch_size)
-        self.height_source = height_source or make_height_source(config.height_source)
+        self.height_source = height_source or make_height_source(config, batch_size)
+        self.embodiment = embodiment or make_embodiment(config, batch_size)
         rows, cols = config.sand.grid_shape
         shape = (batch_size, rows, cols)
         self.goal = np.full(shape, config.sand.h0)
@@ -59,6 +62,7 @@ class ShapingCore:
         self.ee_pos = np.zeros((batch_size, 3))
         self.ee_prev = np.zeros((batch_size, 3))
         self.steps = np.zeros(batch_size, dtype=np.int64)
+        self.started = np.zeros(batch_size, dtype=bool)
         self._low = np.asarray(config.workspace_low)
         self._high = np.asarray(config.workspace_high)
         zeros = np.zeros(batch_size)
@@ -66,7 +70,11 @@ class ShapingCore:
 
     # -- episodes ----------------------------------------------------------------------------
     def reset(
-        self, goals: np.ndarray, ee_start: np.ndarray, index: np.ndarray | None = None
+        self,
+        goals: np.ndarray,
+        ee_start: np.ndarray,
+        index: np.ndarray | None = None,
+        rngs: Sequence[np.random.Generator] | None = None,
     ) -> dict[str, np.ndarray]:
         """Start episodes ``index`` (all when None) on flat sand.
 
@@ -78,6 +86,8 @@ class ShapingCore:
             ``(n, 3)`` end-effector starts [m]; clipped to the workspace.
         index : numpy.ndarray, optional
             Batch items to restart.
+        rngs : sequence of numpy.random.Generator, optional
+            One per restarted item, for the height source's draws; default fixed generators.
 
         Returns
         -------
@@ -85,27 +95,55 @@ class ShapingCore:
             The observation of the whole batch.
         """
         index = np.arange(self.batch_size) if index is None else np.asarray(index)
+        rows, cols = self.config.sand.grid_shape
+        goals = np.asarray(goals, dtype=np.float64)
+        ee_start = np.asarray(ee_start, dtype=np.float64)
+        if goals.shape != (index.size, rows, cols) or ee_start.shape != (index.size, 3):
+            raise ConfigError(
+                f"reset of {index.size} boxes needs goals ({index.size}, {rows}, {cols}) and "
+                f"starts ({index.size}, 3), got {goals.shape} and {ee_start.shape}"
+            )
+        if not np.isfinite(ee_start).all():
+            raise ConfigError("end-effector starts must be finite")
+        rngs = default_rngs(index) if rngs is None else list(rngs)
+        if len(rngs) != index.size:
+            raise ConfigError(
+                f"reset of {index.size} boxes needs {index.size} rngs, got {len(rngs)}"
+            )
         h0 = self.config.sand.h0
         self.goal[index] = goals
         self.goal_mask[index] = compute_goal_mask(goals, h0)
         self._goal_points[index] = rw.goal_area_points(self.goal[index], self.config.sand.cell_size)
-        start = np.clip(ee_start, self._low, self._high)
+        self.sim.reset(env_indices=index)
+        start = self.embodiment.reset(self.sim, np.clip(ee_start, self._low, self._high), index)
         self.ee_pos[index] = start
         self.ee_prev[index] = start
         self.steps[index] = 0
-        self.sim.reset(env_indices=index)
-        # The simulator places a freshly reset tool without sweeping; the others stay put.
-        self.sim.step(self.ee_pos)
+        self.started[index] = True
+        self.height_source.reset(rngs, index)
         heights = self.sim.heights
         d_hat = rw.shaping_distance(self.goal[index], heights[index], h0)
         d_out = rw.outside_distance(self.goal[index], heights[index], self.goal_mask[index])
         self.rewards.restart(index, d_hat, d_out)
         return self.observe()
 
+    def check_actions(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` as a float64 ``(B, 3)`` array, or ConfigError; changes no state."""
+        array = np.asarray(actions, dtype=np.float64)
+        if array.shape != (self.batch_size, 3):
+            raise ConfigError(f"actions must have shape ({self.batch_size}, 3), got {array.shape}")
+        if not np.isfinite(array).all():
+            raise ConfigError("actions must be finite (got NaN or infinity)")
+        return array
+
     def step(
         self, actions: np.ndarray
     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """Apply actions ``(B, 3)`` in [-1, 1] to every box.
+        """Apply actions ``(B, 3)`` in [-1, 1] (clipped) to every box.
+
+        Actions are validated before any state changes: a wrong shape or a NaN raises
+        ConfigError and leaves every episode as it was. Stepping a box that was never reset
+        raises ConfigError too.
 
         Returns
         -------
@@ -118,14 +156,20 @@ class ShapingCore:
         info : dict
             ``(B,)`` arrays: each reward term, ``d_hat_mm``, ``d_hat_outside_mm``,
             ``distance_to_goal_m``, ``in_sand`` (bottom at or below a footprint cell's surface),
-            ``immersed`` (bottom below the sand in or around the footprint).
+            ``immersed`` (bottom below the sand in or around the footprint), and whatever the
+            embodiment's ``info()`` adds.
         """
-        actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+        actions = np.clip(self.check_actions(actions), -1.0, 1.0)
+        if not self.started.all():
+            raise ConfigError("reset() the environment before step()")
+        target = np.clip(self.ee_pos + actions * self.config.max_delta, self._low, self._high)
         self.ee_prev = self.ee_pos.copy()
-        self.ee_pos = np.clip(self.ee_pos + actions * self.config.max_delta, self._low, self._high)
-        self.sim.step(self.ee_pos)
+        self.ee_pos = np.asarray(self.embodiment.move(self.sim, target), dtype=np.float64)
         self.steps += 1
         reward, info = self._reward()
+        extras = getattr(self.embodiment, "info", None)
+        if extras is not None:
+            info.update(extras())
         truncated = self.steps >= self.config.max_steps
         return self.observe(), reward, truncated, info
 
@@ -136,7 +180,7 @@ class ShapingCore:
             self.ee_pos,
             self.ee_prev,
             self.goal,
-            self.height_source(self.sim),
+            self.height_source.observe(self.sim),
             self.sim.tool_mask(),
             self.goal_mask,
             self.config,

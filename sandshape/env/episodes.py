@@ -8,7 +8,7 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.errors import ConfigError
-from sandshape.goals import GoalSet, goal_mask, place_goal, random_shift
+from sandshape.goals import GoalSet, check_goals_fit, goal_mask, place_goal, random_shift
 
 
 @dataclass(frozen=True)
@@ -57,6 +57,39 @@ def placed_goal(goals: GoalSet, spec: EpisodeSpec, config: EnvConfig) -> np.ndar
     return place_goal(
         goals.heights[spec.goal_index], spec.shift, config.sand.h0, window=config.goal_window
     )
+
+
+def check_episode(spec: object, n_goals: int, config: EnvConfig) -> None:
+    """Raise ConfigError unless ``spec`` is an :class:`EpisodeSpec` this env can start."""
+    if not isinstance(spec, EpisodeSpec):
+        raise ConfigError(
+            f"reset option 'episode' must be an EpisodeSpec, got {type(spec).__name__}"
+        )
+    index = spec.goal_index
+    if not isinstance(index, int | np.integer) or not 0 <= index < n_goals:
+        raise ConfigError(f"episode goal_index must be an integer in [0, {n_goals}), got {index!r}")
+    shift = np.asarray(spec.shift)
+    if (
+        shift.shape != (2,)
+        or not np.issubdtype(shift.dtype, np.integer)
+        or np.abs(shift).max() > config.max_shift
+    ):
+        raise ConfigError(
+            f"episode shift must be two integers within +-{config.max_shift}, got {spec.shift!r}"
+        )
+    start = np.asarray(spec.ee_start)
+    if (
+        start.shape != (3,)
+        or not np.issubdtype(start.dtype, np.number)
+        or not np.isfinite(start).all()
+    ):
+        raise ConfigError(f"episode ee_start must be 3 finite numbers [m], got {spec.ee_start!r}")
+
+
+def check_goals(goals: GoalSet, config: EnvConfig) -> None:
+    """Raise ConfigError unless ``goals`` match ``config.sand`` and are placeable."""
+    check_goals_fit(goals, config.sand)
+    check_placeable(goals, config)
 
 
 def check_placeable(goals: GoalSet, config: EnvConfig) -> None:

@@ -1,4 +1,8 @@
-"""A natively batched Stable-Baselines3 VecEnv: B environments, one simulator call per step."""
+"""A natively batched Stable-Baselines3 VecEnv: B environments, one simulator call per step.
+
+This module imports Stable-Baselines3 (and with it torch); ``sandshape.env`` loads it only when
+``SandShapingVecEnv`` is first used.
+"""
 
 from __future__ import annotations
 
@@ -6,22 +10,32 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from sandshape.env.batch import BatchedEpisodes
 from sandshape.env.config import EnvConfig
-from sandshape.env.core import HeightSource, ShapingCore
-from sandshape.env.episodes import check_placeable, placed_goal, sample_episode
+from sandshape.env.embodiment import Embodiment
+from sandshape.env.height_source import HeightSource
 from sandshape.env.observations import action_space, observation_space
-from sandshape.env.sand_env import load_default_goals, split_info
+from sandshape.env.sand_env import split_info
+from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet
 
 
 class SandShapingVecEnv(VecEnv):
-    """B :class:`~sandshape.env.SandShapingEnv` in one.
+    """B :class:`~sandshape.env.SandShapingEnv` in one, for Stable-Baselines3.
 
     Environment ``i`` seeded with ``s`` draws exactly the episodes of a single environment
-    reset with ``seed=s``, so its transitions equal those of B single environments.
+    reset with ``seed=s``, so its transitions equal those of B single environments in a
+    ``DummyVecEnv``. Episode statistics are left to ``VecMonitor``; ``reset_infos`` holds each
+    environment's ``goal_index`` and ``shift``; ``set_options`` passes reset options
+    (``{"episode": EpisodeSpec}``) to the next reset.
+
+    ``get_attr``/``set_attr`` keep attributes per environment: a value set for some
+    environments is what ``get_attr`` returns for them, the VecEnv's own attribute for the
+    rest (the dynamics are shared, so only attributes set on all environments change them).
+    ``env_method`` calls ``render`` and ``reset`` per environment, any other method once per
+    index on the VecEnv. Spaces, rewards and episodes are those of ``SandShapingEnv``.
 
     Parameters
     ----------
@@ -33,8 +47,13 @@ class SandShapingVecEnv(VecEnv):
         Goals to draw from; default the shipped set of ``split``.
     split : str
         "train" or "test" when ``goals`` is not given.
-    height_source : callable, optional
-        Observed heights from the simulator.
+    height_source : HeightSource, optional
+        What the agents observe; default built from ``config.height_source``.
+    embodiment : Embodiment, optional
+        What moves the tools; default built from ``config.robot``.
+    render_mode : str, optional
+        ``"rgb_array"``: ``get_images()`` returns each box's rendering, ``render()`` tiles them
+        (``VecVideoRecorder`` works).
     """
 
     def __init__(
@@ -44,34 +63,34 @@ class SandShapingVecEnv(VecEnv):
         goals: GoalSet | None = None,
         split: str = "train",
         height_source: HeightSource | None = None,
+        embodiment: Embodiment | None = None,
+        render_mode: str | None = None,
     ) -> None:
-        self.config = config or EnvConfig()
-        self.goals = goals if goals is not None else load_default_goals(split)
-        check_placeable(self.goals, self.config)
-        self.core = ShapingCore(self.config, num_envs, height_source)
-        self.render_mode = None
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.batch = BatchedEpisodes(num_envs, config, goals, split, height_source, embodiment)
+        self.config, self.goals, self.core = self.batch.config, self.batch.goals, self.batch.core
+        self.render_mode = render_mode
+        self._env_attrs: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+        self._env_ids = range(num_envs)
         super().__init__(num_envs, observation_space(self.config), action_space())
-        self._rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
         self._actions = np.zeros((num_envs, 3))
-        self._returns = np.zeros(num_envs)
 
     # -- the VecEnv protocol -------------------------------------------------------------------
-    def reset(self) -> dict[str, np.ndarray]:
+    def reset(self):
         for env, seed in enumerate(self._seeds):
-            if seed is not None:
-                self._rngs[env] = seeding.np_random(seed)[0]
+            self.batch.seed(env, seed)
+        obs, self.reset_infos = self.batch.start(np.arange(self.num_envs), self._options)
+        # Seeds and options are used once, as in DummyVecEnv.
         self._reset_seeds()
-        obs = self._start(np.arange(self.num_envs))
-        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._reset_options()
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
+        self._actions = self.core.check_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, reward, truncated, info = self.core.step(self._actions)
-        self._returns += reward
-        lengths = self.core.steps.copy()
         infos = [split_info(info, env) for env in range(self.num_envs)]
         for env_info, is_truncated in zip(infos, truncated, strict=True):
             env_info["TimeLimit.truncated"] = bool(is_truncated)
@@ -79,35 +98,60 @@ class SandShapingVecEnv(VecEnv):
         if done.size:
             for env in done:
                 infos[env]["terminal_observation"] = {k: v[env] for k, v in obs.items()}
-                infos[env]["episode"] = {"r": float(self._returns[env]), "l": int(lengths[env])}
-            self._returns[done] = 0.0
-            obs = self._start(done)
+            obs, restarted = self.batch.start(done)
+            for env, reset_info in zip(done, restarted, strict=True):
+                self.reset_infos[env] = reset_info
         return obs, reward.astype(np.float32), truncated.copy(), infos
 
     def close(self) -> None:
         """Nothing to release."""
 
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        values = []
+        for env in self._get_indices(indices):
+            own = self._env_attrs[env]
+            values.append(own[attr_name] if attr_name in own else getattr(self, attr_name))
+        return values
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self, attr_name, value)
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        chosen = list(self._get_indices(indices))
+        if sorted(chosen) == list(self._env_ids):
+            setattr(self, attr_name, value)
+            for own in self._env_attrs:
+                own.pop(attr_name, None)
+            return
+        for env in chosen:
+            self._env_attrs[env][attr_name] = value
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return [
-            getattr(self, method_name)(*method_args, **method_kwargs)
-            for _ in self._get_indices(indices)
-        ]
+    def env_method(
+        self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs
+    ) -> list[Any]:
+        per_env = {"render": self._render_one, "reset": self._reset_one}
+        results = []
+        for env in self._get_indices(indices):
+            if method_name in per_env:
+                results.append(per_env[method_name](env, *method_args, **method_kwargs))
+            else:
+                results.append(getattr(self, method_name)(*method_args, **method_kwargs))
+        return results
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
+        if self.render_mode != "rgb_array":
+            return [None for _ in range(self.num_envs)]
+        return [self.batch.image(env) for env in range(self.num_envs)]
 
-    # -- helpers -------------------------------------------------------------------------------
-    def _start(self, index: np.ndarray) -> dict[str, np.ndarray]:
-        specs = [sample_episode(self._rngs[env], len(self.goals), self.config) for env in index]
-        goals = np.stack([placed_goal(self.goals, spec, self.config) for spec in specs])
-        starts = np.stack([spec.ee_start for spec in specs])
-        return self.core.reset(goals, starts, index)
+    # -- per-environment methods ---------------------------------------------------------------
+    def _render_one(self, env: int) -> np.ndarray | None:
+        return self.batch.image(env) if self.render_mode == "rgb_array" else None
+
+    def _reset_one(
+        self, env: int, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Restart environment ``env`` only, as ``SandShapingEnv.reset`` does."""
+        self.batch.seed(env, seed)
+        obs, infos = self.batch.start(np.array([env]), [options])
+        self.reset_infos[env] = infos[0]
+        return {key: value[env] for key, value in obs.items()}, infos[0]

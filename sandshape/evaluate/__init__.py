@@ -1,14 +1,24 @@
 """Evaluation: the paper's metrics, paired episodes for every method, statistics and reports."""
 
 from sandshape.evaluate.harness import EvalConfig, Evaluation, MethodResult, evaluate
-from sandshape.evaluate.methods import STRATEGIES, make_strategy, parse_methods
+from sandshape.evaluate.methods import (
+    METHODS,
+    MethodSpec,
+    make_strategy,
+    method_names,
+    parse_methods,
+    register_method,
+)
 
 __all__ = [
-    "STRATEGIES",
+    "METHODS",
     "EvalConfig",
     "Evaluation",
     "MethodResult",
+    "MethodSpec",
     "evaluate",
     "make_strategy",
+    "method_names",
     "parse_methods",
+    "register_method",
 ]

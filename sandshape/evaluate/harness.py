@@ -5,23 +5,29 @@ from __future__ import annotations
 import os
 import time
 import zlib
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 
 import numpy as np
 
-from sandshape.env.config import EnvConfig
+from sandshape.env.config import EnvConfig, is_integer
 from sandshape.env.core import ShapingCore
-from sandshape.env.episodes import check_placeable, paired_episode, placed_goal
+from sandshape.env.episodes import check_goals, paired_episode, placed_goal
+from sandshape.env.height_source import HeightSource
 from sandshape.env.rewards import shaping_distance
 from sandshape.errors import ConfigError
 from sandshape.evaluate import metrics
-from sandshape.evaluate.methods import make_strategy, parse_methods
-from sandshape.goals import GoalSet, goal_mask
+from sandshape.evaluate.methods import MethodSpec, check_methods, make_strategy, parse_methods
+from sandshape.goals import GoalSet, goal_mask, sand_config_for
 from sandshape.planners.base import EpisodeBatch, Strategy
 
 METRIC_NAMES = ("height_diff_mm", "changed_pct", "execution_steps")
+
+#: Key of the height source's random stream: the same for every method, so a noisy sensor is
+#: paired across methods like the goal, placement and start.
+HEIGHT_SOURCE_KEY = zlib.crc32(b"height_source")
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,9 @@ class EvalConfig:
     snapshots: int = 4
 
     def __post_init__(self) -> None:
+        for name in ("episodes", "seed", "batch_size", "workers", "snapshots"):
+            if not is_integer(getattr(self, name)):
+                raise ConfigError(f"{name} must be an integer, got {getattr(self, name)!r}")
         for name in ("episodes", "batch_size", "workers"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -101,12 +110,29 @@ class Rollout:
     """``(B,)`` episode lengths [steps]."""
 
 
-def rollout(strategy: Strategy, batch: EpisodeBatch) -> Rollout:
-    """Run a strategy on a batch of episodes: start, reset, act until each horizon."""
+def rollout(
+    strategy: Strategy,
+    batch: EpisodeBatch,
+    sensor_rngs: Sequence[np.random.Generator] | None = None,
+    height_source: HeightSource | None = None,
+) -> Rollout:
+    """Run a strategy on a batch of episodes: start, reset, act until each horizon.
+
+    Parameters
+    ----------
+    strategy : Strategy
+        The method.
+    batch : EpisodeBatch
+        Goals, starts, settings and the method's own generators.
+    sensor_rngs : sequence of numpy.random.Generator, optional
+        One per episode for the height source (see :func:`sensor_rngs`); default fixed ones.
+    height_source : HeightSource, optional
+        Default built from ``batch.config.height_source``.
+    """
     batch = batch.with_start(strategy.start_positions(batch))
     env_config = replace(batch.config, max_steps=np.iinfo(np.int32).max)
-    core = ShapingCore(env_config, batch.size)
-    obs = core.reset(batch.goals, batch.ee_start)
+    core = ShapingCore(env_config, batch.size, height_source)
+    obs = core.reset(batch.goals, batch.ee_start, rngs=sensor_rngs)
     strategy.reset(batch, obs)
     horizon = np.asarray(strategy.horizon, dtype=np.int64)
     longest = int(horizon.max(initial=0))
@@ -137,15 +163,25 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
     }
 
 
+def sensor_rngs(seed: int, episodes: np.ndarray) -> list[np.random.Generator]:
+    """The height source's generators of paired episodes ``episodes``: the same for every method."""
+    return [np.random.default_rng([seed, int(k), HEIGHT_SOURCE_KEY]) for k in episodes]
+
+
 def run_episodes(
-    method: str, goals: GoalSet, episodes: np.ndarray, config: EvalConfig, env_config: EnvConfig
+    method: MethodSpec | str,
+    goals: GoalSet,
+    episodes: np.ndarray,
+    config: EvalConfig,
+    env_config: EnvConfig,
 ) -> MethodResult:
     """Run ``method`` on the given paired episode indices as one batch."""
     start_time = time.perf_counter()
+    spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
     specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
-    placed = np.stack([placed_goal(goals, spec, env_config) for spec in specs])
+    placed = np.stack([placed_goal(goals, s, env_config) for s in specs])
     rngs = tuple(
-        np.random.default_rng([config.seed, int(k), method_rng_key(method)]) for k in episodes
+        np.random.default_rng([config.seed, int(k), method_rng_key(spec.label)]) for k in episodes
     )
     batch = EpisodeBatch(
         placed,
@@ -154,7 +190,7 @@ def run_episodes(
         env_config,
         rngs,
     )
-    result = rollout(make_strategy(method), batch)
+    result = rollout(make_strategy(spec), batch, sensor_rngs(config.seed, episodes))
     elapsed = time.perf_counter() - start_time
     values = {
         "episode": np.asarray(episodes, dtype=np.int64),
@@ -165,7 +201,7 @@ def run_episodes(
     snapshots = {
         int(k): (placed[i], result.final[i]) for i, k in enumerate(episodes) if k < config.snapshots
     }
-    return MethodResult(method, values, snapshots, elapsed)
+    return MethodResult(spec.label, values, snapshots, elapsed)
 
 
 def _limit_threads() -> None:
@@ -176,7 +212,7 @@ def _limit_threads() -> None:
 
 
 def evaluate(
-    methods: list[str] | str,
+    methods: str | MethodSpec | Sequence[str | MethodSpec],
     goals: GoalSet,
     config: EvalConfig | None = None,
     env_config: EnvConfig | None = None,
@@ -186,8 +222,10 @@ def evaluate(
 
     Parameters
     ----------
-    methods : list of str or str
-        Method names (or one comma-separated string), the first is the reference of the tests.
+    methods : str, MethodSpec or a sequence of them
+        Methods (see :func:`~sandshape.evaluate.methods.parse_methods` for the text form, e.g.
+        ``"bcpp,rand"`` or ``"bcpp:tool_depth=lowest;rl:policy.zip"``); the first is the
+        reference of the tests. Results are keyed by each method's ``label``.
     goals : GoalSet
         Test goals.
     config : EvalConfig, optional
@@ -203,23 +241,25 @@ def evaluate(
     """
     from tqdm.auto import tqdm
 
-    names = parse_methods(methods) if isinstance(methods, str) else parse_methods(",".join(methods))
+    specs = parse_methods(methods)
+    check_methods(specs)  # a bad option fails here, before any episode runs
     config = config or EvalConfig()
-    env_config = env_config or EnvConfig(sand=_sand_of(goals))
-    check_placeable(goals, env_config)
+    env_config = env_config or EnvConfig(sand=sand_config_for(goals))
+    check_goals(goals, env_config)
     chunk = min(config.batch_size, -(-config.episodes // config.workers))
     chunks = [
         np.arange(s, min(s + chunk, config.episodes)) for s in range(0, config.episodes, chunk)
     ]
-    jobs = [(name, part) for name in names for part in chunks]
+    names = [spec.label for spec in specs]
+    jobs = [(spec, part) for spec in specs for part in chunks]
     started = time.perf_counter()
     parts: dict[str, list[MethodResult]] = {name: [] for name in names}
     bar = tqdm(
         total=config.episodes * len(names), unit="episode", disable=not progress, desc="evaluating"
     )
     if config.workers == 1:
-        for name, part in jobs:
-            parts[name].append(run_episodes(name, goals, part, config, env_config))
+        for spec, part in jobs:
+            parts[spec.label].append(run_episodes(spec, goals, part, config, env_config))
             bar.update(len(part))
     else:
         workers = min(config.workers, len(jobs), os.cpu_count() or 1)
@@ -227,8 +267,12 @@ def evaluate(
             workers, mp_context=get_context("spawn"), initializer=_limit_threads
         ) as pool:
             futures = [
-                (name, len(part), pool.submit(run_episodes, name, goals, part, config, env_config))
-                for name, part in jobs
+                (
+                    spec.label,
+                    len(part),
+                    pool.submit(run_episodes, spec, goals, part, config, env_config),
+                )
+                for spec, part in jobs
             ]
             for name, size, future in futures:
                 parts[name].append(future.result())
@@ -237,14 +281,4 @@ def evaluate(
     results = {name: MethodResult.concatenate(parts[name]) for name in names}
     return Evaluation(
         names, results, config, np.asarray(goals.families), time.perf_counter() - started
-    )
-
-
-def _sand_of(goals: GoalSet):
-    from sandshape.sim.config import SandConfig
-
-    return SandConfig(
-        grid_shape=tuple(goals.heights.shape[1:]),
-        cell_size=float(goals.cell_size),
-        h0=float(goals.h0),
     )

@@ -1,5 +1,6 @@
 """Goal height maps: goals and goal sets, files, generators, viability, placement."""
 
+from sandshape.goals.box import check_goals_fit, sand_config_for
 from sandshape.goals.goal import (
     FAMILIES,
     GOAL_MASK_TOL,
@@ -12,7 +13,6 @@ from sandshape.goals.goal import (
     random_shift,
 )
 from sandshape.goals.io import (
-    default_goal_set_path,
     load_goal,
     load_goal_set,
     save_goal,
@@ -24,6 +24,7 @@ from sandshape.goals.shapes import (
     generate_goal_set,
     goal_seed,
 )
+from sandshape.goals.shipped import default_goal_set_path, load_shipped_goals
 from sandshape.goals.viability import (
     MAX_GOAL_DEPTH,
     MAX_GOAL_EXTENT,
@@ -58,6 +59,7 @@ __all__ = [
     "GoalSet",
     "NotViableWarning",
     "ViabilityReport",
+    "check_goals_fit",
     "default_goal_set_path",
     "fragment_goal_from_mesh",
     "generate_goal",
@@ -69,11 +71,13 @@ __all__ = [
     "is_viable",
     "load_goal",
     "load_goal_set",
+    "load_shipped_goals",
     "make_viable",
     "place_goal",
     "procedural_fresco_heights",
     "random_shift",
     "save_goal",
+    "sand_config_for",
     "save_goal_set",
     "viability_report",
 ]

@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-import sandshape
 from sandshape.errors import GoalFileError
 from sandshape.goals.goal import GOAL_MASK_TOL, Goal, GoalSet
 from sandshape.goals.viability import warn_if_not_viable
@@ -134,24 +133,6 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
 
 
 # -- reading -------------------------------------------------------------------------------
-
-
-def default_goal_set_path(split: str) -> Path:
-    """Path of the shipped ``goals/<split>.npz`` ("train" or "test") at the repository root.
-
-    Raises
-    ------
-    GoalFileError
-        If ``split`` is unknown or the file is missing.
-    """
-    if split not in ("train", "test"):
-        raise GoalFileError(f"goal split must be 'train' or 'test', got {split!r}")
-    path = Path(sandshape.__file__).resolve().parents[1] / "goals" / f"{split}.npz"
-    if not path.is_file():
-        raise GoalFileError(
-            f"shipped goal set {path} is missing; regenerate it with the command in goals/README.md"
-        )
-    return path
 
 
 def _load_numpy(path: Path, kind: str):

@@ -2,13 +2,14 @@
 
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.bcpp import BcppConfig, BcppStrategy, CoveragePlan, plan_bcpp
-from sandshape.planners.random import RandomStrategy
+from sandshape.planners.random import RandConfig, RandomStrategy
 
 __all__ = [
     "BcppConfig",
     "BcppStrategy",
     "CoveragePlan",
     "EpisodeBatch",
+    "RandConfig",
     "RandomStrategy",
     "Strategy",
     "plan_bcpp",

@@ -48,9 +48,15 @@ class Strategy(ABC):
     The harness calls :meth:`start_positions`, resets the environment there, calls
     :meth:`reset` with the first observation, then :meth:`act` every step for
     ``horizon[b]`` steps of episode ``b``.
+
+    A strategy the harness builds by name (see :mod:`sandshape.evaluate.methods`) sets the
+    class attribute ``config_class`` to a frozen dataclass whose fields all have defaults and
+    accepts one instance of it: ``StrategyClass(config)``. Its fields are the method's
+    command-line options (``--method name:field=value``).
     """
 
     name: str = "strategy"
+    config_class: type | None = None
 
     def __init__(self) -> None:
         self.horizon = np.zeros(0, dtype=np.int64)

@@ -288,6 +288,7 @@ class BcppStrategy(Strategy):
     """B-CPP executed by the waypoint follower; each episode lasts exactly its plan."""
 
     name = "bcpp"
+    config_class = BcppConfig
 
     def __init__(self, config: BcppConfig | None = None) -> None:
         super().__init__()

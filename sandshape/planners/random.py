@@ -2,9 +2,29 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from sandshape.errors import ConfigError
 from sandshape.planners.base import EpisodeBatch, Strategy
+
+
+@dataclass(frozen=True)
+class RandConfig:
+    """RAND settings.
+
+    Parameters
+    ----------
+    steps : int, optional
+        Episode length [steps]; default the environment's horizon (40).
+    """
+
+    steps: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.steps is not None and (int(self.steps) != self.steps or self.steps < 1):
+            raise ConfigError(f"steps must be a positive integer, got {self.steps}")
 
 
 class RandomStrategy(Strategy):
@@ -12,15 +32,16 @@ class RandomStrategy(Strategy):
 
     Parameters
     ----------
-    steps : int, optional
-        Episode length; default the environment's horizon (40).
+    config : RandConfig, optional
+        Episode length.
     """
 
     name = "rand"
+    config_class = RandConfig
 
-    def __init__(self, steps: int | None = None) -> None:
+    def __init__(self, config: RandConfig | None = None) -> None:
         super().__init__()
-        self.steps = steps
+        self.config = config or RandConfig()
         self._actions = np.zeros((0, 0, 3))
         self._t = 0
 
@@ -37,7 +58,7 @@ class RandomStrategy(Strategy):
         return starts
 
     def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
-        steps = self.steps or batch.config.max_steps
+        steps = self.config.steps or batch.config.max_steps
         # Drawn up front, one stream per episode, so batching never changes an episode.
         self._actions = np.stack([rng.uniform(-1.0, 1.0, size=(steps, 3)) for rng in batch.rngs])
         self._t = 0

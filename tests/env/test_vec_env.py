@@ -1,5 +1,5 @@
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 from sandshape.env import SandShapingEnv, SandShapingVecEnv
 
@@ -32,10 +32,15 @@ def test_batched_equals_single_envs(small_goals):
 
 
 def test_vec_env_resets_all_at_the_horizon(small_goals):
-    vec = SandShapingVecEnv(3, goals=small_goals)
+    """Episode statistics come from VecMonitor, complete (r, l, t), as for any VecEnv."""
+    vec = VecMonitor(SandShapingVecEnv(3, goals=small_goals))
     vec.seed(0)
     vec.reset()
+    total = np.zeros(3)
     for _ in range(40):
-        _, _, dones, infos = vec.step(np.zeros((3, 3), dtype=np.float32))
+        _, rewards, dones, infos = vec.step(np.zeros((3, 3), dtype=np.float32))
+        total += rewards
     assert dones.all()
     assert all(info["TimeLimit.truncated"] and info["episode"]["l"] == 40 for info in infos)
+    np.testing.assert_allclose([info["episode"]["r"] for info in infos], total, rtol=1e-5)
+    assert all(info["episode"]["t"] >= 0 for info in infos)

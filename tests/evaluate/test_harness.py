@@ -43,15 +43,30 @@ def test_episodes_are_paired_across_methods(small_goals):
     assert (rand["steps"] == 40).all()
 
 
-def test_unknown_and_pending_methods_are_rejected():
-    with pytest.raises(ConfigError, match="unknown method 'mpc'"):
-        parse_methods("bcpp,mpc")
-    with pytest.raises(ConfigError, match="trained policy"):
-        parse_methods("rl")
+def test_unknown_methods_and_bad_configs_are_rejected():
+    with pytest.raises(ConfigError, match="unknown method 'dqn'"):
+        parse_methods("bcpp,dqn")
     with pytest.raises(ConfigError, match="twice"):
         parse_methods("rand,rand")
     with pytest.raises(ConfigError):
         EvalConfig(episodes=0)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("episodes", 2.5),
+        ("episodes", "3"),
+        ("episodes", True),
+        ("seed", 1.0),
+        ("workers", 1.5),
+        ("batch_size", None),
+        ("snapshots", 0.5),
+    ],
+)
+def test_eval_config_needs_integers(field, value):
+    with pytest.raises(ConfigError, match=f"{field} must be an integer"):
+        EvalConfig(**{field: value})
 
 
 def test_mann_whitney_and_stars():

@@ -1,0 +1,95 @@
+"""B episodes of one :class:`ShapingCore`, each with its own random stream, as both vector
+envs (Stable-Baselines3's and Gymnasium's) need them.
+
+Environment ``i`` seeded with ``s`` draws exactly the episodes of a single
+:class:`~sandshape.env.SandShapingEnv` reset with ``seed=s``, so batched transitions equal
+those of B single environments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from sandshape.env.config import EnvConfig
+from sandshape.env.core import ShapingCore
+from sandshape.env.embodiment import Embodiment
+from sandshape.env.episodes import check_goals, placed_goal, sample_episode
+from sandshape.env.height_source import HeightSource
+from sandshape.env.sand_env import episode_options, load_default_goals, spawn_rng
+from sandshape.errors import ConfigError
+from sandshape.goals import GoalSet
+
+
+class BatchedEpisodes:
+    """Starts and restarts the episodes of a batched core.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments B.
+    config : EnvConfig, optional
+        Settings shared by all environments.
+    goals : GoalSet, optional
+        Goals to draw from; default the shipped set of ``split``.
+    split : str
+        "train" or "test" when ``goals`` is not given.
+    height_source, embodiment : optional
+        As for :class:`~sandshape.env.SandShapingEnv`.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: EnvConfig | None = None,
+        goals: GoalSet | None = None,
+        split: str = "train",
+        height_source: HeightSource | None = None,
+        embodiment: Embodiment | None = None,
+    ) -> None:
+        if not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ConfigError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.config = config or EnvConfig()
+        self.goals = goals if goals is not None else load_default_goals(split)
+        check_goals(self.goals, self.config)
+        self.core = ShapingCore(self.config, int(num_envs), height_source, embodiment)
+        self.rngs = [seeding.np_random(None)[0] for _ in range(num_envs)]
+        self.episodes: list[Any] = [None] * int(num_envs)
+
+    def seed(self, env: int, seed: int | None) -> None:
+        """Reseed environment ``env`` as ``SandShapingEnv.reset(seed=seed)`` would."""
+        if seed is not None:
+            self.rngs[env] = seeding.np_random(seed)[0]
+
+    def start(
+        self, index: np.ndarray, options: Sequence[dict[str, Any] | None] | None = None
+    ) -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
+        """(Re)start environments ``index``; returns the batch observation and their reset
+        infos (``goal_index``, ``shift``), aligned with ``index``."""
+        index = np.asarray(index, dtype=np.int64)
+        options = options if options is not None else [None] * index.size
+        specs = []
+        for env, env_options in zip(index, options, strict=True):
+            spec = episode_options(env_options, len(self.goals), self.config)
+            if spec is None:
+                spec = sample_episode(self.rngs[env], len(self.goals), self.config)
+            specs.append(spec)
+        goals = np.stack([placed_goal(self.goals, spec, self.config) for spec in specs])
+        starts = np.stack([spec.ee_start for spec in specs])
+        rngs = [spawn_rng(self.rngs[env]) for env in index]
+        obs = self.core.reset(goals, starts, index, rngs=rngs)
+        for env, spec in zip(index, specs, strict=True):
+            self.episodes[env] = spec
+        return obs, [{"goal_index": s.goal_index, "shift": s.shift} for s in specs]
+
+    def image(self, env: int) -> np.ndarray:
+        """The ``rgb_array`` rendering of environment ``env`` (see ``SandShapingEnv.render``)."""
+        from sandshape.viz import height_map_rgb
+
+        sim = self.core.sim
+        return height_map_rgb(
+            sim.heights[env], self.config.sand.h0, sim.tool_mask()[env], self.core.goal_mask[env]
+        )

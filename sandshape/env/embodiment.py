@@ -1,0 +1,90 @@
+"""How a commanded end-effector target becomes a tool motion in the sand.
+
+``ShapingCore`` computes each box's commanded target (the previous tool position plus the
+scaled action, clipped to the workspace) and hands all of them to an embodiment, which moves
+the tools - stepping the simulator itself, possibly in several sub-ticks - and reports where
+they actually are. The default :class:`KinematicEmbodiment` goes exactly to the command; an arm
+model tracks it with its own dynamics. Embodiments are built as ``Cls(env_config, batch_size)``
+from the name in ``EnvConfig.robot`` (see :data:`EMBODIMENTS`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+from sandshape.registry import Registry
+
+if TYPE_CHECKING:
+    from sandshape.env.config import EnvConfig
+    from sandshape.sim import SandSim
+
+
+@runtime_checkable
+class Embodiment(Protocol):
+    """Moves the tools of B boxes. Positions are the tool's bottom centre, box frame [m]."""
+
+    def reset(self, sim: SandSim, start: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """Place the tools of the restarted boxes ``index`` (``(n,)``) at ``start`` ``(n, 3)``.
+
+        Called after ``sim.reset(env_indices=index)``; must step ``sim`` so that those tools
+        are placed (the other boxes' tools must not move). Returns the actual starts ``(n, 3)``.
+        """
+
+    def move(self, sim: SandSim, target: np.ndarray) -> np.ndarray:
+        """Drive every tool towards ``target`` ``(B, 3)``, stepping ``sim``; return where the
+        tools are now, ``(B, 3)``."""
+
+    def info(self) -> dict[str, np.ndarray]:
+        """Optional extras of the last :meth:`move` (e.g. tracking error), ``(B,)`` arrays,
+        merged into the step's ``info``. Classes that do not define it add nothing."""
+        return {}
+
+
+class KinematicEmbodiment(Embodiment):
+    """A free-floating end-effector that is exactly where it is commanded.
+
+    Parameters
+    ----------
+    config : EnvConfig
+        Supplies the workspace the tool is clipped to.
+    batch_size : int
+        Number of boxes B.
+    """
+
+    def __init__(self, config: EnvConfig, batch_size: int) -> None:
+        self._low = np.asarray(config.workspace_low, dtype=np.float64)
+        self._high = np.asarray(config.workspace_high, dtype=np.float64)
+        self.position = np.zeros((batch_size, 3))
+
+    def reset(self, sim: SandSim, start: np.ndarray, index: np.ndarray) -> np.ndarray:
+        self.position[index] = np.clip(start, self._low, self._high)
+        # A freshly reset tool is placed without sweeping; the others are commanded to stay.
+        sim.step(self.position)
+        return self.position[index].copy()
+
+    def move(self, sim: SandSim, target: np.ndarray) -> np.ndarray:
+        self.position = np.clip(np.asarray(target, dtype=np.float64), self._low, self._high)
+        sim.step(self.position)
+        return self.position.copy()
+
+
+EMBODIMENTS = Registry(
+    "robot",
+    {
+        "kinematic": "sandshape.env.embodiment:KinematicEmbodiment",
+        "ur5e": "sandshape.robot.embodiment:UR5eEmbodiment",
+    },
+)
+"""Robot name -> ``"module:Class"``, the class built as ``Cls(env_config, batch_size)``."""
+
+
+def register_embodiment(name: str, entry_point: str, *, overwrite: bool = False) -> None:
+    """Make ``EnvConfig(robot=name)`` build ``entry_point`` (``"module:Class"``)."""
+    EMBODIMENTS.register(name, entry_point, overwrite=overwrite)
+
+
+def make_embodiment(config: EnvConfig, batch_size: int) -> Embodiment:
+    """The embodiment named by ``config.robot`` for ``batch_size`` boxes."""
+    return EMBODIMENTS.load(config.robot)(config, batch_size)

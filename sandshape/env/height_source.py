@@ -1,0 +1,75 @@
+"""Where the observed height map comes from: the simulator's own heights, or a sensor model.
+
+A height source is built per batch as ``Cls(env_config, batch_size)`` from the name in
+``EnvConfig.height_source`` (see :data:`HEIGHT_SOURCES`). The env, the VecEnv and the
+evaluation harness reset it with one generator per restarted episode, derived from the
+episode's seed, so a noisy sensor gives the same noise to every method of a paired evaluation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+from sandshape.registry import Registry
+
+if TYPE_CHECKING:
+    from sandshape.env.config import EnvConfig
+    from sandshape.sim import SandSim
+
+
+@runtime_checkable
+class HeightSource(Protocol):
+    """What the agent sees of the sand: ``(B, H, W)`` heights [m] on the simulator's grid."""
+
+    def reset(self, rngs: Sequence[np.random.Generator], index: np.ndarray) -> None:
+        """Start episodes ``index`` (``(n,)`` batch items); ``rngs[i]`` belongs to ``index[i]``.
+
+        Called after the sand of those boxes has been reset and their tools placed.
+        """
+
+    def observe(self, sim: SandSim) -> np.ndarray:
+        """Observed heights ``(B, H, W)`` [m] of every box of ``sim``, now."""
+
+
+class PrivilegedHeights:
+    """``H^P``: the simulator's own heights, exactly (no noise, no occlusion).
+
+    Parameters
+    ----------
+    config : EnvConfig
+        Unused; part of the common constructor ``Cls(env_config, batch_size)``.
+    batch_size : int
+        Unused.
+    """
+
+    def __init__(self, config: EnvConfig | None = None, batch_size: int = 1) -> None:
+        self.batch_size = batch_size
+
+    def reset(self, rngs: Sequence[np.random.Generator], index: np.ndarray) -> None:
+        """Nothing to draw."""
+
+    def observe(self, sim: SandSim) -> np.ndarray:
+        return sim.heights
+
+
+HEIGHT_SOURCES = Registry(
+    "height source",
+    {
+        "privileged": "sandshape.env.height_source:PrivilegedHeights",
+        "reconstructed": "sandshape.perception.source:ReconstructedHeights",
+    },
+)
+"""Height-source name -> ``"module:Class"``, the class built as ``Cls(env_config, batch_size)``."""
+
+
+def register_height_source(name: str, entry_point: str, *, overwrite: bool = False) -> None:
+    """Make ``EnvConfig(height_source=name)`` build ``entry_point`` (``"module:Class"``)."""
+    HEIGHT_SOURCES.register(name, entry_point, overwrite=overwrite)
+
+
+def make_height_source(config: EnvConfig, batch_size: int) -> HeightSource:
+    """The height source named by ``config.height_source`` for ``batch_size`` boxes."""
+    return HEIGHT_SOURCES.load(config.height_source)(config, batch_size)

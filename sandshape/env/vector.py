@@ -1,0 +1,113 @@
+"""A Gymnasium-native vector env over the batched core, for CleanRL-style training loops.
+
+``gymnasium.make_vec("sandshape/SandShaping-v0", num_envs=B)`` builds it (its
+``vector_entry_point``); one simulator call advances all B boxes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from sandshape.env.batch import BatchedEpisodes
+from sandshape.env.config import EnvConfig
+from sandshape.env.embodiment import Embodiment
+from sandshape.env.height_source import HeightSource
+from sandshape.env.observations import action_space, observation_space
+from sandshape.errors import ConfigError
+from sandshape.goals import GoalSet
+
+
+class SandShapingVectorEnv(VectorEnv):
+    """B :class:`~sandshape.env.SandShapingEnv` as one ``gymnasium.vector.VectorEnv``.
+
+    Episodes restart in the same step that ends them (``AutoresetMode.SAME_STEP``): the
+    ending observation and info are in ``infos["final_obs"]`` and ``infos["final_info"]``.
+    ``reset(seed=s)`` seeds environment ``i`` with ``s + i``, as ``SyncVectorEnv`` does, so
+    the transitions equal those of a ``SyncVectorEnv`` of single environments.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments B.
+    config, goals, split, height_source, embodiment, render_mode
+        As for :class:`~sandshape.env.SandShapingEnv`.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 4,
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: EnvConfig | None = None,
+        goals: GoalSet | None = None,
+        split: str = "train",
+        height_source: HeightSource | None = None,
+        embodiment: Embodiment | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.batch = BatchedEpisodes(num_envs, config, goals, split, height_source, embodiment)
+        self.config, self.goals = self.batch.config, self.batch.goals
+        self.num_envs = int(num_envs)
+        self.render_mode = render_mode
+        self.single_observation_space = observation_space(self.config)
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        if isinstance(seed, int | np.integer):
+            seeds: list[int | None] = [int(seed) + env for env in range(self.num_envs)]
+        else:
+            seeds = list(seed) if seed is not None else [None] * self.num_envs
+        if len(seeds) != self.num_envs:
+            raise ConfigError(f"reset needs {self.num_envs} seeds, got {len(seeds)}")
+        for env, env_seed in enumerate(seeds):
+            self.batch.seed(env, env_seed)
+        index = np.arange(self.num_envs)
+        obs, reset_infos = self.batch.start(index, [options] * self.num_envs)
+        return obs, _stack_infos(reset_infos)
+
+    def step(self, actions: np.ndarray):
+        obs, reward, truncated, info = self.batch.core.step(actions)
+        infos: dict[str, Any] = {}
+        for key, value in info.items():
+            infos[key], infos[f"_{key}"] = value, np.ones(self.num_envs, dtype=bool)
+        done = np.flatnonzero(truncated)
+        if done.size:
+            for env in done:
+                final_info = {key: value[env] for key, value in info.items()}
+                final_obs = {key: value[env] for key, value in obs.items()}
+                infos = self._add_info(
+                    infos, {"final_obs": final_obs, "final_info": final_info}, env
+                )
+            obs, _ = self.batch.start(done)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        return obs, reward.astype(np.float64), terminated, truncated.copy(), infos
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """Each environment's ``rgb_array`` rendering (None without a render mode)."""
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(self.batch.image(env) for env in range(self.num_envs))
+
+
+def _stack_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per-env reset infos in the vector layout: ``key -> (B,)`` values and ``_key`` masks."""
+    stacked: dict[str, Any] = {}
+    for key in infos[0]:
+        values = [info[key] for info in infos]
+        stacked[key] = np.array(values) if key != "shift" else np.array(values, dtype=np.int64)
+        stacked[f"_{key}"] = np.ones(len(infos), dtype=bool)
+    return stacked
