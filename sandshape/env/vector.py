@@ -81,9 +81,12 @@ class SandShapingVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray):
         obs, reward, truncated, info = self.batch.core.step(actions)
+        # The layout of SyncVectorEnv in SAME_STEP mode: a restarted environment's entries are
+        # its reset info, its step info moves to "final_info" (masks "_key" say whose is whose).
+        running = ~truncated
         infos: dict[str, Any] = {}
-        for key, value in info.items():
-            infos[key], infos[f"_{key}"] = value, np.ones(self.num_envs, dtype=bool)
+        for key, value in info.items() if running.any() else ():
+            infos[key], infos[f"_{key}"] = value, running.copy()
         done = np.flatnonzero(truncated)
         if done.size:
             for env in done:
@@ -92,7 +95,9 @@ class SandShapingVectorEnv(VectorEnv):
                 infos = self._add_info(
                     infos, {"final_obs": final_obs, "final_info": final_info}, env
                 )
-            obs, _ = self.batch.start(done)
+            obs, restarted = self.batch.start(done)
+            for env, reset_info in zip(done, restarted, strict=True):
+                infos = self._add_info(infos, reset_info, env)
         terminated = np.zeros(self.num_envs, dtype=bool)
         return obs, reward.astype(np.float64), terminated, truncated.copy(), infos
 
