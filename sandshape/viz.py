@@ -320,3 +320,131 @@ def _eroded(mask: np.ndarray) -> np.ndarray:
     from scipy import ndimage
 
     return ndimage.binary_erosion(mask, structure=np.ones((3, 3), bool), border_value=0)
+
+
+def plot_metric_bars(
+    rows: Sequence[dict],
+    metrics: Sequence[str],
+    labels: dict[str, str],
+    title: str,
+    path: Path | str,
+) -> Path:
+    """Bars of mean ± std per method, one panel per metric, significance marks above.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        One per method: ``"method"`` and, per metric, ``{"mean", "std", "stars"}``.
+    metrics : sequence of str
+        Metric keys, one panel each.
+    labels : dict
+        Panel title of each metric.
+    title : str
+        Figure title.
+    path : path
+        PNG to write.
+    """
+    from matplotlib import colormaps
+
+    figure = new_figure((4 * len(metrics), 3.4))
+    axes = figure.subplots(1, len(metrics), squeeze=False)[0]
+    names = [row["method"].upper() for row in rows]
+    colours = colormaps["tab10"](np.arange(len(rows)))
+    for ax, metric in zip(axes, metrics, strict=True):
+        means = [row[metric]["mean"] for row in rows]
+        stds = [row[metric]["std"] for row in rows]
+        bars = ax.bar(names, means, yerr=stds, capsize=4, color=colours)
+        for bar, row in zip(bars, rows, strict=True):
+            if row[metric].get("stars"):
+                ax.annotate(
+                    row[metric]["stars"],
+                    (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+                    ha="center",
+                    va="bottom",
+                    xytext=(0, 8),
+                    textcoords="offset points",
+                )
+        ax.set_title(labels[metric])
+        ax.grid(axis="y", alpha=0.3)
+    figure.suptitle(title)
+    figure.tight_layout()
+    return save_figure(figure, path, dpi=110)
+
+
+def plot_episode_maps(
+    panels: Sequence[tuple[str, np.ndarray, np.ndarray]],
+    title: str,
+    path: Path | str,
+    config: SandConfig,
+) -> Path:
+    """One row per method: goal, final heights and their difference, for one episode.
+
+    Parameters
+    ----------
+    panels : sequence of (str, array, array)
+        Method label, goal heights and final heights ``(H, W)`` [m].
+    title : str
+        Figure title.
+    path : path
+        PNG to write.
+    config : SandConfig
+        Gives the cell size.
+    """
+    figure = new_figure((10, 3.1 * len(panels)))
+    axes = figure.subplots(len(panels), 3, squeeze=False)
+    for row, (method, goal, final) in zip(axes, panels, strict=True):
+        lo = min(goal.min(), final.min()) * 1000
+        hi = max(goal.max(), final.max()) * 1000
+        plot_height_map(goal, row[0], config, title="goal", vmin=lo, vmax=hi, cmap=HEIGHT_CMAP)
+        plot_height_map(
+            final,
+            row[1],
+            config,
+            title=f"{method.upper()} final",
+            vmin=lo,
+            vmax=hi,
+            cmap=HEIGHT_CMAP,
+        )
+        plot_height_map(
+            final - goal,
+            row[2],
+            config,
+            title="final − goal",
+            vmin=-15,
+            vmax=15,
+            cmap=SIGNED_CMAP,
+        )
+    figure.suptitle(title)
+    figure.tight_layout()
+    return save_figure(figure, path)
+
+
+def plot_gallery(
+    maps: np.ndarray,
+    titles: Sequence[str],
+    path: Path | str,
+    config: SandConfig,
+    vmin: float,
+    vmax: float,
+    ncols: int = 4,
+    dpi: int = 80,
+) -> Path:
+    """A grid of height maps on one colour scale [mm], in the same orientation as every other
+    plot here (row 0 at the bottom, y up)."""
+    n = len(maps)
+    ncols = max(1, min(ncols, n))
+    nrows = -(-n // ncols)
+    figure = new_figure((3 * ncols + 1, 3 * nrows))
+    axes = figure.subplots(nrows, ncols, squeeze=False)
+    for ax, heights, title in zip(axes.flat, maps, titles, strict=False):
+        plot_height_map(heights, ax, config, vmin=vmin, vmax=vmax, colorbar=False, cmap=HEIGHT_CMAP)
+        ax.set_title(title, fontsize=9)
+        ax.xaxis.label.set_fontsize(8)
+        ax.yaxis.label.set_fontsize(8)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    if n:
+        image = axes.flat[0].images[0]
+        figure.colorbar(image, ax=axes, shrink=0.8, label="height above floor [mm]")
+    return save_figure(figure, path, dpi=dpi)

@@ -85,3 +85,42 @@ def test_cross_section_and_plan(tmp_path):
 def test_rejects_non_2d_maps(tmp_path):
     with pytest.raises(ConfigError):
         save_height_map_png(tmp_path / "x.png", np.zeros((2, 3, 4)))
+
+
+def test_every_plot_has_one_origin(monkeypatch, tmp_path):
+    """Gallery, episode and plan plots all put row 0 at the bottom (y up), no pyplot state."""
+    from sandshape import viz
+    from sandshape.goals import generate_goal_set
+    from sandshape.goals.preview import save_gallery
+
+    figures = []
+    real_save = viz.save_figure
+
+    def capture(figure, path, dpi=100):
+        figures.append(figure)
+        return real_save(figure, path, dpi)
+
+    monkeypatch.setattr(viz, "save_figure", capture)
+    goals = generate_goal_set("rectangle", 2, seed=0)
+    save_gallery(goals, tmp_path / "gallery.png")
+    viz.plot_episode_maps(
+        [("bcpp", goals.heights[0], goals.heights[1])], "ep", tmp_path / "e.png", CONFIG
+    )
+    viz.plot_plan(goals.heights[0], np.zeros((2, 3)), np.zeros(3), CONFIG, tmp_path / "p.png")
+    images = [image for figure in figures for ax in figure.axes for image in ax.images]
+    assert len(figures) == 3 and len(images) >= 6
+    assert {image.origin for image in images} == {"lower"}
+    assert all(image.get_extent()[2] == 0.0 for image in images)  # y from 0 (bottom) up
+
+
+def test_the_library_never_switches_the_matplotlib_backend():
+    """A notebook user's backend stays theirs: no matplotlib.use, no pyplot in sandshape."""
+    import pathlib
+
+    import sandshape
+
+    root = pathlib.Path(sandshape.__file__).parent
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        assert "matplotlib.use(" not in text, path
+        assert "import matplotlib.pyplot" not in text, path

@@ -134,77 +134,27 @@ def write_csv(evaluation: Evaluation, path: Path) -> Path:
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
     """Bars of mean ± std per method, one panel per metric, with significance marks."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from sandshape.viz import plot_metric_bars
 
     rows = summary_rows(evaluation)
-    fig, axes = plt.subplots(1, len(METRIC_NAMES), figsize=(4 * len(METRIC_NAMES), 3.4))
-    names = [row["method"].upper() for row in rows]
-    colours = plt.cm.tab10(np.arange(len(rows)))
-    for ax, metric in zip(axes, METRIC_NAMES, strict=True):
-        means = [row[metric]["mean"] for row in rows]
-        stds = [row[metric]["std"] for row in rows]
-        bars = ax.bar(names, means, yerr=stds, capsize=4, color=colours)
-        for bar, row in zip(bars, rows, strict=True):
-            stars = significance_stars(row[metric].get("p_vs_first", 1.0))
-            if stars:
-                ax.annotate(
-                    stars,
-                    (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-                    ha="center",
-                    va="bottom",
-                    xytext=(0, 8),
-                    textcoords="offset points",
-                )
-        ax.set_title(METRIC_LABELS[metric])
-        ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"{evaluation.config.episodes} paired episodes (mean ± std)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    for row in rows:
+        for metric in METRIC_NAMES:
+            row[metric]["stars"] = significance_stars(row[metric].get("p_vs_first", 1.0))
+    title = f"{evaluation.config.episodes} paired episodes (mean ± std)"
+    return plot_metric_bars(rows, METRIC_NAMES, METRIC_LABELS, title, path)
 
 
 def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> list[Path]:
     """For each kept episode: goal, each method's final map and its difference, side by side."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from sandshape.sim.config import SandConfig
+    from sandshape.viz import plot_episode_maps
 
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    written = []
     first = evaluation.results[evaluation.methods[0]]
+    written = []
     for episode, (goal, _) in sorted(first.snapshots.items()):
-        rows = len(evaluation.methods)
-        fig, axes = plt.subplots(rows, 3, figsize=(10, 3.1 * rows), squeeze=False)
-        extent_cm = [0, goal.shape[1] * cell_size * 100, 0, goal.shape[0] * cell_size * 100]
-        for r, method in enumerate(evaluation.methods):
-            goal_map, final = evaluation.results[method].snapshots[episode]
-            lo = min(goal_map.min(), final.min()) * 1000
-            hi = max(goal_map.max(), final.max()) * 1000
-            panels = [
-                (goal_map * 1000, "goal [mm]", "viridis", lo, hi),
-                (final * 1000, f"{method.upper()} final [mm]", "viridis", lo, hi),
-                ((final - goal_map) * 1000, "final − goal [mm]", "RdBu_r", -15, 15),
-            ]
-            for ax, (image, title, cmap, vmin, vmax) in zip(axes[r], panels, strict=True):
-                shown = ax.imshow(
-                    image, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, extent=extent_cm
-                )
-                ax.set_title(title, fontsize=9)
-                ax.set_xlabel("x [cm]", fontsize=8)
-                ax.set_ylabel("y [cm]", fontsize=8)
-                fig.colorbar(shown, ax=ax, fraction=0.046)
-        fig.suptitle(f"episode {episode}")
-        fig.tight_layout()
+        config = SandConfig(grid_shape=goal.shape, cell_size=cell_size)
+        panels = [(m, *evaluation.results[m].snapshots[episode]) for m in evaluation.methods]
         path = directory / f"episode_{episode:03d}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(plot_episode_maps(panels, f"episode {episode}", path, config))
     return written

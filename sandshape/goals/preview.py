@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -30,36 +29,14 @@ def save_gallery(goals: GoalSet, path: str | Path, max_goals: int = 16) -> Path:
     max_goals : int
         Largest number of goals shown (picked by ``gallery_indices``).
     """
-    import matplotlib
+    from sandshape.goals.box import sand_config_for
+    from sandshape.viz import plot_gallery
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     idx = gallery_indices(goals, max_goals)
-    n = len(idx)
-    ncols = min(4, n)
-    nrows = math.ceil(n / ncols)
-    heights_mm = goals.heights[idx] * 1e3
-    vmin, vmax = float(heights_mm.min()), goals.h0 * 1e3
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3 * ncols + 1, 3 * nrows), squeeze=False)
-    rows, cols = goals.shape
-    extent = (0, cols * goals.cell_size * 1e3, rows * goals.cell_size * 1e3, 0)
-    image = None
-    for ax, k, h in zip(axes.flat, idx, heights_mm, strict=False):
-        image = ax.imshow(h, vmin=vmin, vmax=vmax, cmap="viridis", extent=extent)
+    titles = []
+    for k in idx:
         goal = goals[int(k)]
-        ax.set_title(
-            f"#{k} {goal.family}: {goal.depth * 1e3:.1f} mm, {goal.area * 1e4:.0f} cm²", fontsize=9
-        )
-        ax.set_xlabel("x [mm]", fontsize=8)
-        ax.set_ylabel("y [mm]", fontsize=8)
-        ax.tick_params(labelsize=7)
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    if image is not None:
-        fig.colorbar(image, ax=axes, shrink=0.8, label="height above floor [mm]")
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+        titles.append(f"#{k} {goal.family}: {goal.depth * 1e3:.1f} mm, {goal.area * 1e4:.0f} cm²")
+    heights = goals.heights[idx]
+    vmin, vmax = float(heights.min()) * 1e3, goals.h0 * 1e3
+    return plot_gallery(heights, titles, path, sand_config_for(goals), vmin, vmax)
