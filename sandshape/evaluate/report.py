@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
-from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars
+from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
 
 METRIC_LABELS = {
     "height_diff_mm": "Height Diff [mm]",
@@ -20,8 +20,10 @@ METRIC_LABELS = {
 
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
-    """One row per method: mean, std and the test against the first method, per metric.
+    """One row per method: mean, std and the tests against the first method, per metric.
 
+    ``p_vs_first`` is the Mann-Whitney U p-value (the paper's test, unpaired),
+    ``p_wilcoxon_vs_first`` the Wilcoxon signed-rank p-value of the paired episodes.
     ``episodes`` selects a subset of episode positions (e.g. one goal family).
     """
     first = evaluation.methods[0]
@@ -36,6 +38,7 @@ def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> 
                 ref = evaluation.results[first].values[metric]
                 ref = ref if episodes is None else ref[episodes]
                 row[metric]["p_vs_first"] = mann_whitney_p(ref, mine)
+                row[metric]["p_wilcoxon_vs_first"] = wilcoxon_p(ref, mine)
         rows.append(row)
     return rows
 
@@ -64,6 +67,24 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
     return table
 
 
+def render_tests_table(evaluation: Evaluation):
+    """p-values of the first method against each other one: Mann-Whitney U and Wilcoxon."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=f"p-values against {evaluation.methods[0].upper()}")
+    table.add_column("Method")
+    for metric in METRIC_NAMES:
+        table.add_column(escape(METRIC_LABELS[metric]) + " MW / Wilcoxon", justify="right")
+    for row in summary_rows(evaluation)[1:]:
+        cells = [
+            f"{row[m]['p_vs_first']:.2g} / {row[m]['p_wilcoxon_vs_first']:.2g}"
+            for m in METRIC_NAMES
+        ]
+        table.add_row(row["method"].upper(), *cells)
+    return table
+
+
 def print_report(evaluation: Evaluation, console=None) -> None:
     """Print the overall table and one per goal family."""
     from rich.console import Console
@@ -76,9 +97,12 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     for family in sorted(set(families.tolist())):
         subset = np.flatnonzero(families == family)
         console.print(render_table(evaluation, f"{family} ({subset.size} episodes)", subset))
+    if len(evaluation.methods) > 1:
+        console.print(render_tests_table(evaluation))
     console.print(
-        f"Mann-Whitney U (two-sided) of {first} against each other method: "
-        f"** p < 0.01, *** p < 0.001.  Wall time {evaluation.wall_time_s:.1f} s."
+        f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
+        "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
+        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s."
     )
 
 

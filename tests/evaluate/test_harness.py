@@ -6,7 +6,7 @@ import pytest
 from sandshape.errors import ConfigError
 from sandshape.evaluate import EvalConfig, evaluate, parse_methods
 from sandshape.evaluate.report import to_json
-from sandshape.evaluate.stats import mann_whitney_p, significance_stars
+from sandshape.evaluate.stats import mann_whitney_p, significance_stars, wilcoxon_p
 
 
 def _comparable(evaluation) -> str:
@@ -76,3 +76,31 @@ def test_mann_whitney_and_stars():
     assert significance_stars(0.005) == "**"
     assert significance_stars(0.5) == ""
     assert mann_whitney_p(np.ones(5), np.ones(5)) == 1.0
+
+
+def test_wilcoxon_signed_rank_on_a_hand_computed_case():
+    a = np.array([3.0, 1.0, 4.0, 1.0, 5.0])
+    # every difference positive and distinct: W- = 0, exact two-sided p = 2 / 2**5
+    assert wilcoxon_p(a, a + np.array([1.0, 2.0, 3.0, 4.0, 5.0])) == pytest.approx(0.0625)
+    # ranks of |d| = 1, 2, 3: W+ = 1 + 3 = 4, W- = 2; P(W- <= 2) = 3/8 -> p = 0.75
+    assert wilcoxon_p(np.zeros(3), np.array([1.0, -2.0, 3.0])) == pytest.approx(0.75)
+    assert wilcoxon_p(a, a) == 1.0
+    with pytest.raises(ValueError, match="paired"):
+        wilcoxon_p(a, a[:3])
+
+
+def test_json_and_table_carry_both_tests(small_goals):
+    from rich.console import Console
+
+    from sandshape.evaluate.report import print_report
+
+    evaluation = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=0))
+    rand = to_json(evaluation)["summary"][1]["height_diff_mm"]
+    values = {m: evaluation.results[m].values["height_diff_mm"] for m in ("bcpp", "rand")}
+    assert rand["p_vs_first"] == mann_whitney_p(values["bcpp"], values["rand"])
+    assert rand["p_wilcoxon_vs_first"] == wilcoxon_p(values["bcpp"], values["rand"])
+    console = Console(record=True, width=200)
+    print_report(evaluation, console)
+    text = console.export_text()
+    assert "Height Diff [mm] MW / Wilcoxon" in text and "Wilcoxon signed-rank" in text
+    assert "Mann-Whitney U (two-sided, unpaired" in text
