@@ -1,6 +1,7 @@
 """Goal height maps: goals and goal sets, files, generators, viability, placement."""
 
 from sandshape.goals.box import check_goals_fit, sand_config_for
+from sandshape.goals.fresco import fragment_goal_from_mesh, procedural_fresco_heights
 from sandshape.goals.goal import (
     FAMILIES,
     GOAL_MASK_TOL,
@@ -36,16 +37,6 @@ from sandshape.goals.viability import (
     make_viable,
     viability_report,
 )
-
-
-def __getattr__(name: str):
-    # The mesh/fresco module imports trimesh; load it only when asked for.
-    if name in ("fragment_goal_from_mesh", "procedural_fresco_heights"):
-        from sandshape.goals import fresco
-
-        return getattr(fresco, name)
-    raise AttributeError(f"module 'sandshape.goals' has no attribute {name!r}")
-
 
 __all__ = [
     "FAMILIES",

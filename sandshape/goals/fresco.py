@@ -18,8 +18,9 @@ import numpy as np
 
 from sandshape.errors import GoalFileError
 from sandshape.goals.goal import Goal
-from sandshape.goals.shapes import cell_centres_mm, random_star_polygon, rasterise_polygon
-from sandshape.goals.viability import MAX_GOAL_DEPTH, goal_rule_violations, make_viable
+from sandshape.goals.raster import cell_centres_mm, random_star_polygon, rasterise_polygon
+from sandshape.goals.rules import MAX_GOAL_DEPTH
+from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
 #: Height of the painted face above the sand surface [m] (SPEC: 5 mm).

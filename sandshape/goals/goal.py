@@ -15,37 +15,13 @@ from typing import Any
 import numpy as np
 
 from sandshape.errors import ConfigError
-
-#: Cells deeper than ``h0`` by more than this belong to the goal area [m].
-GOAL_MASK_TOL = 1e-4
-
-#: Families a goal can come from; "user" marks a goal loaded from a plain height map.
-FAMILIES = ("rectangle", "l", "polygon", "fresco", "user")
-
-#: Side of the central window that every placed goal mask must stay inside [cells].
-PLACEMENT_WINDOW = 26
-
-#: Largest placement shift per axis [cells].
-MAX_SHIFT = 3
-
-
-def goal_mask(heights: np.ndarray, h0: float, tol: float = GOAL_MASK_TOL) -> np.ndarray:
-    """Cells of the goal area: below the flat bed by more than ``tol``.
-
-    Parameters
-    ----------
-    heights : ndarray, shape (..., H, W)
-        Heights above the floor [m].
-    h0 : float
-        Height of the flat bed [m].
-    tol : float
-        Depth a cell needs to count as part of the goal [m].
-
-    Returns
-    -------
-    ndarray of bool, shape (..., H, W)
-    """
-    return np.asarray(heights) < h0 - tol
+from sandshape.goals.rules import (  # noqa: F401  (re-exported: the goal module's vocabulary)
+    FAMILIES,
+    GOAL_MASK_TOL,
+    MAX_SHIFT,
+    PLACEMENT_WINDOW,
+    goal_mask,
+)
 
 
 def _check_json(params: dict) -> dict:

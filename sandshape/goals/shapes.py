@@ -13,10 +13,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
-from skimage.draw import polygon2mask
 
 from sandshape.errors import ConfigError
+from sandshape.goals.fresco import procedural_fresco_heights
 from sandshape.goals.goal import PLACEMENT_WINDOW, Goal, GoalSet
+from sandshape.goals.raster import (  # noqa: F401  (re-exported)
+    cell_centres_mm,
+    random_star_polygon,
+    rasterise_polygon,
+)
 from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
@@ -52,21 +57,6 @@ def _check_split(split: str) -> None:
         raise ConfigError(f"split must be 'train' or 'test', got {split!r}")
 
 
-def cell_centres_mm(config: SandConfig, rng: np.random.Generator | None) -> tuple[np.ndarray, ...]:
-    """Cell-centre coordinates relative to the (jittered) shape centre [mm].
-
-    Returns ``(x, y, offset)`` with ``x``, ``y`` of shape (H, W) and ``offset = (ox, oy)`` the
-    shape centre's sub-cell offset from the grid centre [mm] (zeros without ``rng``).
-    """
-    rows, cols = config.grid_shape
-    c = config.cell_size * 1e3
-    offset = rng.uniform(-c / 2, c / 2, size=2) if rng is not None else np.zeros(2)
-    x = (np.arange(cols) + 0.5) * c - cols * c / 2 - offset[0]
-    y = (np.arange(rows) + 0.5) * c - rows * c / 2 - offset[1]
-    xx, yy = np.meshgrid(x, y)
-    return xx, yy, offset
-
-
 def _rectangle(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
     width, height = rng.uniform(*RECTANGLE_SIDE_MM, size=2)
     depth = rng.uniform(*RECTANGLE_DEPTH_MM)
@@ -96,31 +86,6 @@ def _l_shape(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
         "corner": corner,
     }
     return heights, params | {"offset_mm": offset.tolist()}
-
-
-def random_star_polygon(rng: np.random.Generator, n_vertices: int) -> np.ndarray:
-    """A random simple polygon, star-shaped about the origin, as (n, 2) ``(x, y)`` vertices.
-
-    Angles are one jittered draw per sector of ``2 pi / n``, so consecutive vertices are less
-    than ``pi`` apart and the origin sees every edge: scaling about it nests the copy inside.
-    """
-    angles = 2 * np.pi * (np.arange(n_vertices) + rng.uniform(0.0, 1.0, n_vertices)) / n_vertices
-    radii = rng.uniform(0.4, 1.0, n_vertices)
-    return np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
-
-
-def rasterise_polygon(
-    vertices_mm: np.ndarray, config: SandConfig, offset_mm: np.ndarray
-) -> np.ndarray:
-    """Cells whose centres lie inside a polygon given in mm around the (offset) grid centre.
-
-    Returns a bool (H, W) mask (scikit-image's ``polygon2mask`` on cell indices).
-    """
-    rows, cols = config.grid_shape
-    c = config.cell_size * 1e3
-    col = (vertices_mm[:, 0] + offset_mm[0] + cols * c / 2) / c - 0.5
-    row = (vertices_mm[:, 1] + offset_mm[1] + rows * c / 2) / c - 0.5
-    return polygon2mask((rows, cols), np.stack([row, col], axis=1))
 
 
 def _polygon(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
@@ -164,8 +129,6 @@ def _polygon(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
 
 
 def _fresco(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
-    from sandshape.goals.fresco import procedural_fresco_heights
-
     return procedural_fresco_heights(rng, config)
 
 

@@ -15,14 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sandshape.goals.goal import GOAL_MASK_TOL, MAX_SHIFT, PLACEMENT_WINDOW, goal_mask
+from sandshape.goals.rules import (  # noqa: F401  (MAX_GOAL_* re-exported)
+    GOAL_MASK_TOL,
+    MAX_GOAL_DEPTH,
+    MAX_GOAL_EXTENT,
+    MAX_SHIFT,
+    PLACEMENT_WINDOW,
+    goal_mask,
+)
 from sandshape.sim.config import SandConfig
-
-#: Largest side of a goal mask's bounding box [m] (SPEC: area within 10 x 10 cm).
-MAX_GOAL_EXTENT = 0.10
-
-#: Largest goal depth below the flat bed [m].
-MAX_GOAL_DEPTH = 0.03
 
 #: Step excess over the repose limit that still counts as viable [m] (float rounding).
 VIABILITY_TOL = 1e-9

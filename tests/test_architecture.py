@@ -1,0 +1,87 @@
+"""Layers only import downward, and the goals package has no import circles."""
+
+import ast
+import pathlib
+
+import sandshape
+
+ROOT = pathlib.Path(sandshape.__file__).parent
+
+# sim <- goals <- env (+ perception, robot) <- planners, rl <- evaluate <- commands, cli
+LAYERS = {
+    "errors": 0,
+    "registry": 0,
+    "options": 0,
+    "gym_registration": 0,
+    "__init__": 0,
+    "sim": 1,
+    "viz": 1.5,
+    "goals": 2,
+    "env": 3,
+    "perception": 3,
+    "robot": 3,
+    "planners": 4,
+    "rl": 4,
+    "evaluate": 5,
+    "commands": 6,
+    "cli": 6,
+}
+
+
+def _module_name(path: pathlib.Path) -> str:
+    parts = path.relative_to(ROOT.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: pathlib.Path, top_level_only: bool) -> set[str]:
+    tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
+    found = set()
+    for node in nodes:
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+    return {name for name in found if name.startswith("sandshape")}
+
+
+def _layer(module: str) -> float:
+    parts = module.split(".")
+    return LAYERS[parts[1]] if len(parts) > 1 else 0
+
+
+def test_layers_only_import_downward():
+    wrong = []
+    for path in ROOT.rglob("*.py"):
+        me = _module_name(path)
+        for other in _imports(path, top_level_only=False):
+            if _layer(other) > _layer(me):
+                wrong.append(f"{me} imports {other}")
+    assert wrong == []
+
+
+# Goal.save / GoalSet.load / GoalSet.save are conveniences that call the file functions; the
+# one deliberate back edge, imported inside those methods only.
+ALLOWED_BACK_EDGES = {("sandshape.goals.goal", "sandshape.goals.io")}
+
+
+def test_goal_modules_have_no_import_circles():
+    """Counting imports inside functions too: a lazy import is still a circle."""
+    graph = {}
+    for path in (ROOT / "goals").glob("*.py"):
+        me = _module_name(path)
+        graph[me] = {
+            m
+            for m in _imports(path, top_level_only=False)
+            if m.startswith("sandshape.goals.") and (me, m) not in ALLOWED_BACK_EDGES
+        }
+
+    def visit(node, stack):
+        if node in stack:
+            raise AssertionError(" -> ".join([*stack[stack.index(node) :], node]))
+        for child in graph.get(node, ()):
+            visit(child, [*stack, node])
+
+    for module in graph:
+        visit(module, [])
+    assert "__getattr__" not in (ROOT / "goals" / "__init__.py").read_text()
