@@ -29,20 +29,28 @@ def evaluate(
     workers: int = typer.Option(1, "--workers", help="Parallel processes (same results)."),
     batch_size: int = typer.Option(50, "--batch-size", help="Episodes per simulator batch."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    height_source: str = typer.Option(
+        "privileged", "--height-source", help="What the methods observe (a registered name)."
+    ),
+    robot: str = typer.Option(
+        "kinematic", "--robot", help="What moves the tool (a registered embodiment name)."
+    ),
 ) -> None:
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
 
+    from sandshape.env.config import EnvConfig
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
     from sandshape.evaluate.methods import check_methods
-    from sandshape.goals import default_goal_set_path, load_goal_set
+    from sandshape.goals import default_goal_set_path, load_goal_set, sand_config_for
 
     names = parse_methods(method)
     check_methods(names)
     config = EvalConfig(episodes=episodes, seed=seed, batch_size=batch_size, workers=workers)
     goal_set = load_goal_set(goals if goals is not None else default_goal_set_path("test"))
-    result = run_evaluation(names, goal_set, config, progress=progress)
+    env_config = EnvConfig(sand=sand_config_for(goal_set), height_source=height_source, robot=robot)
+    result = run_evaluation(names, goal_set, config, env_config, progress=progress)
     console = Console()
     report.print_report(result, console)
     if json_path:

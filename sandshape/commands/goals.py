@@ -124,13 +124,17 @@ def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.cs
     Exit code 0 when every goal passes the goal rules, 1 when the file cannot be used, 2 when
     it loads but some goals break the rules (not viable, too large or deep, one stroke, ...).
     """
-    from sandshape.goals import goal_rule_violations, load_goal_set, viability_report
-    from sandshape.sim import SandConfig
+    from sandshape.goals import (
+        goal_rule_violations,
+        load_goal_set,
+        sand_config_for,
+        viability_report,
+    )
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         goals = load_goal_set(file)
-    config = SandConfig(grid_shape=goals.shape, cell_size=goals.cell_size, h0=goals.h0)
+    config = sand_config_for(goals)
     typer.echo(
         f"{file}: {len(goals)} goal(s) on {goals.shape[0]} x {goals.shape[1]} cells of "
         f"{goals.cell_size * 1e3:g} mm, h0 = {goals.h0 * 1e3:g} mm"

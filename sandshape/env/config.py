@@ -19,7 +19,7 @@ def is_integer(value: object) -> bool:
 
 
 class ShapingReward(str, Enum):
-    """Which shaping term ``r_s`` rewards progress towards the goal (SPEC section 5)."""
+    """Which shaping term ``r_s`` rewards progress towards the goal."""
 
     DELTA = "delta"
     """``alpha_c * (d_{t-1} - d_t)``: every improvement and every setback counts."""
@@ -29,7 +29,7 @@ class ShapingReward(str, Enum):
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Reward terms and weights (SPEC section 5; distances ``d_hat`` in mm).
+    """Reward terms and weights (distances ``d_hat`` in mm).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Normalised observations (SPEC section 5): every entry lies in [-1, 1], maps channel-first."""
+"""Normalised observations: every entry lies in [-1, 1], maps channel-first."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Reward terms of SPEC section 5, vectorised over a batch of boxes.
+"""Reward terms of the shaping environment, vectorised over a batch of boxes.
 
 Distances ``d_hat`` are in millimetres, means over grid cells; the movement distance is in metres,
 measured in the one box frame that goals, heights and the end-effector share.

@@ -14,8 +14,9 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig, is_integer
 from sandshape.env.core import ShapingCore
+from sandshape.env.embodiment import EMBODIMENTS
 from sandshape.env.episodes import check_goals, paired_episode, placed_goal
-from sandshape.env.height_source import HeightSource
+from sandshape.env.height_source import HEIGHT_SOURCES, HeightSource
 from sandshape.env.rewards import shaping_distance
 from sandshape.errors import ConfigError
 from sandshape.evaluate import metrics
@@ -91,6 +92,7 @@ class Evaluation:
     config: EvalConfig
     families: np.ndarray
     wall_time_s: float
+    env_config: EnvConfig | None = None
 
 
 def method_rng_key(method: str) -> int:
@@ -246,6 +248,8 @@ def evaluate(
     config = config or EvalConfig()
     env_config = env_config or EnvConfig(sand=sand_config_for(goals))
     check_goals(goals, env_config)
+    HEIGHT_SOURCES.load(env_config.height_source)  # not installed -> one error, before any work
+    EMBODIMENTS.load(env_config.robot)
     chunk = min(config.batch_size, -(-config.episodes // config.workers))
     chunks = [
         np.arange(s, min(s + chunk, config.episodes)) for s in range(0, config.episodes, chunk)
@@ -280,5 +284,10 @@ def evaluate(
     bar.close()
     results = {name: MethodResult.concatenate(parts[name]) for name in names}
     return Evaluation(
-        names, results, config, np.asarray(goals.families), time.perf_counter() - started
+        names,
+        results,
+        config,
+        np.asarray(goals.families),
+        time.perf_counter() - started,
+        env_config,
     )

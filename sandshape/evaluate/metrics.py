@@ -1,4 +1,4 @@
-"""The paper's metrics (SPEC section 9), on batches of final height maps."""
+"""The paper's metrics (Height Diff, Changed, Execution), on batches of final height maps."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from sandshape.goals import GOAL_MASK_TOL
 CHANGED_TOL = GOAL_MASK_TOL
 """A goal cell counts as changed when it differs from the flat bed by more than this [m].
 
-The same small tolerance that defines the goal mask (SPEC section 4 and 9 use one phrase).
+The same small tolerance that defines the goal mask: a cell is "changed" exactly when it
+would count as part of a goal area.
 """
 
 COARSE_CHANGED_TOL = 1e-3

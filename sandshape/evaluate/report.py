@@ -119,6 +119,7 @@ def to_json(evaluation: Evaluation) -> dict:
     }
     return {
         "config": asdict(evaluation.config),
+        "environment": _environment(evaluation),
         "methods": evaluation.methods,
         "summary": summary_rows(evaluation),
         "per_family": per_family,
@@ -132,6 +133,12 @@ def to_json(evaluation: Evaluation) -> dict:
             for method, result in evaluation.results.items()
         },
     }
+
+
+def _environment(evaluation: Evaluation) -> dict:
+    """What the methods observed and what moved the tool."""
+    env = evaluation.env_config
+    return {} if env is None else {"height_source": env.height_source, "robot": env.robot}
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:

@@ -23,7 +23,7 @@ from sandshape.goals.rules import MAX_GOAL_DEPTH
 from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
-#: Height of the painted face above the sand surface [m] (SPEC: 5 mm).
+#: Height of the painted face above the sand surface [m].
 PAINTED_FACE_LIFT = 0.005
 
 #: Range of a fragment's bounding-box sides [mm].

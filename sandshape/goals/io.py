@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.errors import GoalFileError
+from sandshape.goals.box import sand_config_for
 from sandshape.goals.goal import GOAL_MASK_TOL, Goal, GoalSet
 from sandshape.goals.viability import warn_if_not_viable
 from sandshape.sim.config import SandConfig
@@ -354,7 +355,7 @@ def load_goal_set(path: str | Path, config: SandConfig | None = None) -> GoalSet
     goals = _read(path, config)
     warn_if_not_viable(
         goals.heights,
-        config or SandConfig(grid_shape=goals.shape, cell_size=goals.cell_size, h0=goals.h0),
+        config or sand_config_for(goals),
         str(path),
     )
     return goals

@@ -38,7 +38,7 @@ def goal_mask(heights: np.ndarray, h0: float, tol: float = GOAL_MASK_TOL) -> np.
     return np.asarray(heights) < h0 - tol
 
 
-#: Largest side of a goal mask's bounding box [m] (SPEC: area within 10 x 10 cm).
+#: Largest side of a goal mask's bounding box [m]: the goal area lies within 10 x 10 cm.
 MAX_GOAL_EXTENT = 0.10
 
 #: Largest goal depth below the flat bed [m].

@@ -1,4 +1,4 @@
-"""Goal generators for the four families, with the SPEC section 4 ranges.
+"""Goal generators for the four families, with the benchmark's drawn ranges.
 
 Every draw is uniform from an explicit ``numpy.random.Generator``. Shapes are drawn in mm,
 rasterised onto the box grid (a cell belongs to the shape when its centre does), made viable,
@@ -28,7 +28,7 @@ from sandshape.sim.config import SandConfig
 #: The generated families, in the order ``"all"`` produces them.
 GENERATED_FAMILIES = ("rectangle", "l", "polygon", "fresco")
 
-#: Drawn ranges [mm] (SPEC section 4). L bar thickness depends on the split.
+#: Drawn ranges [mm]. L bar thickness depends on the split.
 RECTANGLE_SIDE_MM = (40.0, 60.0)
 RECTANGLE_DEPTH_MM = (5.0, 20.0)
 L_OUTER_SIDE_MM = (60.0, 100.0)

@@ -216,7 +216,7 @@ def goal_rule_violations(
     max_shift: int = MAX_SHIFT,
     tol: float = GOAL_MASK_TOL,
 ) -> list[str]:
-    """The benchmark rules (SPEC section 4) that a goal (H, W) breaks; empty when it passes all.
+    """The benchmark rules that a goal (H, W) breaks; empty when it passes all.
 
     Rules: a non-empty mask, viable slopes, mask bounding box within ``MAX_GOAL_EXTENT`` per
     side, depth at most ``MAX_GOAL_DEPTH``, not one straight tool stroke, and the mask inside

@@ -165,3 +165,34 @@ def test_cli_methods_case_insensitive_and_errors_in_one_line(tmp_path):
         app, ["plan", "tests/data/missing.npy", "--method", "rand", "--out", str(tmp_path / "p")]
     )
     assert plan.exit_code == 1 and "--method must be bcpp" in plan.output
+
+
+def test_cli_height_source_and_robot(tmp_path):
+    runner = CliRunner()
+    for flag, name, message in [
+        ("--robot", "ur5e", "robot 'ur5e' is not available in this installation"),
+        ("--height-source", "lidar", "unknown height source 'lidar'"),
+    ]:
+        result = runner.invoke(app, ["evaluate", flag, name, "--episodes", "2"])
+        assert result.exit_code == 1 and message in result.output, result.output
+    out = tmp_path / "e.json"
+    ok = runner.invoke(
+        app,
+        [
+            "evaluate",
+            "--robot",
+            "Kinematic",
+            "--episodes",
+            "2",
+            "--no-progress",
+            "--json",
+            str(out),
+        ],
+    )
+    assert ok.exit_code == 0, ok.output
+    import json
+
+    assert json.loads(out.read_text())["environment"] == {
+        "height_source": "privileged",
+        "robot": "kinematic",
+    }
