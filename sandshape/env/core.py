@@ -129,7 +129,10 @@ class ShapingCore:
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` as a float64 ``(B, 3)`` array, or ConfigError; changes no state."""
-        array = np.asarray(actions, dtype=np.float64)
+        try:
+            array = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ConfigError(f"actions must be numbers, got {actions!r:.60}") from None
         if array.shape != (self.batch_size, 3):
             raise ConfigError(f"actions must have shape ({self.batch_size}, 3), got {array.shape}")
         if not np.isfinite(array).all():

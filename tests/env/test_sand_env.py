@@ -157,6 +157,8 @@ def test_goals_that_cannot_be_placed_are_refused_up_front(small_goals):
         np.zeros(2),
         np.array([0.1, np.nan, 0.0]),
         np.array([np.inf, 0, 0]),
+        ["a", "b", "c"],
+        None,
         np.zeros(4),
     ],
 )
