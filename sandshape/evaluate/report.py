@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
-from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars
+from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
 
 METRIC_LABELS = {
     "height_diff_mm": "Height Diff [mm]",
@@ -20,8 +20,10 @@ METRIC_LABELS = {
 
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
-    """One row per method: mean, std and the test against the first method, per metric.
+    """One row per method: mean, std and the tests against the first method, per metric.
 
+    ``p_vs_first`` is the Mann-Whitney U p-value (the paper's test, unpaired),
+    ``p_wilcoxon_vs_first`` the Wilcoxon signed-rank p-value of the paired episodes.
     ``episodes`` selects a subset of episode positions (e.g. one goal family).
     """
     first = evaluation.methods[0]
@@ -36,6 +38,7 @@ def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> 
                 ref = evaluation.results[first].values[metric]
                 ref = ref if episodes is None else ref[episodes]
                 row[metric]["p_vs_first"] = mann_whitney_p(ref, mine)
+                row[metric]["p_wilcoxon_vs_first"] = wilcoxon_p(ref, mine)
         rows.append(row)
     return rows
 
@@ -64,6 +67,24 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
     return table
 
 
+def render_tests_table(evaluation: Evaluation):
+    """p-values of the first method against each other one: Mann-Whitney U and Wilcoxon."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=f"p-values against {evaluation.methods[0].upper()}")
+    table.add_column("Method")
+    for metric in METRIC_NAMES:
+        table.add_column(escape(METRIC_LABELS[metric]) + " MW / Wilcoxon", justify="right")
+    for row in summary_rows(evaluation)[1:]:
+        cells = [
+            f"{row[m]['p_vs_first']:.2g} / {row[m]['p_wilcoxon_vs_first']:.2g}"
+            for m in METRIC_NAMES
+        ]
+        table.add_row(row["method"].upper(), *cells)
+    return table
+
+
 def print_report(evaluation: Evaluation, console=None) -> None:
     """Print the overall table and one per goal family."""
     from rich.console import Console
@@ -76,9 +97,12 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     for family in sorted(set(families.tolist())):
         subset = np.flatnonzero(families == family)
         console.print(render_table(evaluation, f"{family} ({subset.size} episodes)", subset))
+    if len(evaluation.methods) > 1:
+        console.print(render_tests_table(evaluation))
     console.print(
-        f"Mann-Whitney U (two-sided) of {first} against each other method: "
-        f"** p < 0.01, *** p < 0.001.  Wall time {evaluation.wall_time_s:.1f} s."
+        f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
+        "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
+        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s."
     )
 
 
@@ -95,6 +119,7 @@ def to_json(evaluation: Evaluation) -> dict:
     }
     return {
         "config": asdict(evaluation.config),
+        "environment": _environment(evaluation),
         "methods": evaluation.methods,
         "summary": summary_rows(evaluation),
         "per_family": per_family,
@@ -108,6 +133,12 @@ def to_json(evaluation: Evaluation) -> dict:
             for method, result in evaluation.results.items()
         },
     }
+
+
+def _environment(evaluation: Evaluation) -> dict:
+    """What the methods observed and what moved the tool."""
+    env = evaluation.env_config
+    return {} if env is None else {"height_source": env.height_source, "robot": env.robot}
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:
@@ -134,77 +165,27 @@ def write_csv(evaluation: Evaluation, path: Path) -> Path:
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
     """Bars of mean ± std per method, one panel per metric, with significance marks."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from sandshape.viz import plot_metric_bars
 
     rows = summary_rows(evaluation)
-    fig, axes = plt.subplots(1, len(METRIC_NAMES), figsize=(4 * len(METRIC_NAMES), 3.4))
-    names = [row["method"].upper() for row in rows]
-    colours = plt.cm.tab10(np.arange(len(rows)))
-    for ax, metric in zip(axes, METRIC_NAMES, strict=True):
-        means = [row[metric]["mean"] for row in rows]
-        stds = [row[metric]["std"] for row in rows]
-        bars = ax.bar(names, means, yerr=stds, capsize=4, color=colours)
-        for bar, row in zip(bars, rows, strict=True):
-            stars = significance_stars(row[metric].get("p_vs_first", 1.0))
-            if stars:
-                ax.annotate(
-                    stars,
-                    (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-                    ha="center",
-                    va="bottom",
-                    xytext=(0, 8),
-                    textcoords="offset points",
-                )
-        ax.set_title(METRIC_LABELS[metric])
-        ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"{evaluation.config.episodes} paired episodes (mean ± std)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    for row in rows:
+        for metric in METRIC_NAMES:
+            row[metric]["stars"] = significance_stars(row[metric].get("p_vs_first", 1.0))
+    title = f"{evaluation.config.episodes} paired episodes (mean ± std)"
+    return plot_metric_bars(rows, METRIC_NAMES, METRIC_LABELS, title, path)
 
 
 def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> list[Path]:
     """For each kept episode: goal, each method's final map and its difference, side by side."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from sandshape.sim.config import SandConfig
+    from sandshape.viz import plot_episode_maps
 
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    written = []
     first = evaluation.results[evaluation.methods[0]]
+    written = []
     for episode, (goal, _) in sorted(first.snapshots.items()):
-        rows = len(evaluation.methods)
-        fig, axes = plt.subplots(rows, 3, figsize=(10, 3.1 * rows), squeeze=False)
-        extent_cm = [0, goal.shape[1] * cell_size * 100, 0, goal.shape[0] * cell_size * 100]
-        for r, method in enumerate(evaluation.methods):
-            goal_map, final = evaluation.results[method].snapshots[episode]
-            lo = min(goal_map.min(), final.min()) * 1000
-            hi = max(goal_map.max(), final.max()) * 1000
-            panels = [
-                (goal_map * 1000, "goal [mm]", "viridis", lo, hi),
-                (final * 1000, f"{method.upper()} final [mm]", "viridis", lo, hi),
-                ((final - goal_map) * 1000, "final − goal [mm]", "RdBu_r", -15, 15),
-            ]
-            for ax, (image, title, cmap, vmin, vmax) in zip(axes[r], panels, strict=True):
-                shown = ax.imshow(
-                    image, origin="lower", cmap=cmap, vmin=vmin, vmax=vmax, extent=extent_cm
-                )
-                ax.set_title(title, fontsize=9)
-                ax.set_xlabel("x [cm]", fontsize=8)
-                ax.set_ylabel("y [cm]", fontsize=8)
-                fig.colorbar(shown, ax=ax, fraction=0.046)
-        fig.suptitle(f"episode {episode}")
-        fig.tight_layout()
+        config = SandConfig(grid_shape=goal.shape, cell_size=cell_size)
+        panels = [(m, *evaluation.results[m].snapshots[episode]) for m in evaluation.methods]
         path = directory / f"episode_{episode:03d}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(plot_episode_maps(panels, f"episode {episode}", path, config))
     return written

@@ -1,5 +1,7 @@
 """Goal height maps: goals and goal sets, files, generators, viability, placement."""
 
+from sandshape.goals.box import check_goals_fit, sand_config_for
+from sandshape.goals.fresco import fragment_goal_from_mesh, procedural_fresco_heights
 from sandshape.goals.goal import (
     FAMILIES,
     GOAL_MASK_TOL,
@@ -12,7 +14,6 @@ from sandshape.goals.goal import (
     random_shift,
 )
 from sandshape.goals.io import (
-    default_goal_set_path,
     load_goal,
     load_goal_set,
     save_goal,
@@ -24,6 +25,7 @@ from sandshape.goals.shapes import (
     generate_goal_set,
     goal_seed,
 )
+from sandshape.goals.shipped import default_goal_set_path, load_shipped_goals
 from sandshape.goals.viability import (
     MAX_GOAL_DEPTH,
     MAX_GOAL_EXTENT,
@@ -35,16 +37,6 @@ from sandshape.goals.viability import (
     make_viable,
     viability_report,
 )
-
-
-def __getattr__(name: str):
-    # The mesh/fresco module imports trimesh; load it only when asked for.
-    if name in ("fragment_goal_from_mesh", "procedural_fresco_heights"):
-        from sandshape.goals import fresco
-
-        return getattr(fresco, name)
-    raise AttributeError(f"module 'sandshape.goals' has no attribute {name!r}")
-
 
 __all__ = [
     "FAMILIES",
@@ -58,6 +50,7 @@ __all__ = [
     "GoalSet",
     "NotViableWarning",
     "ViabilityReport",
+    "check_goals_fit",
     "default_goal_set_path",
     "fragment_goal_from_mesh",
     "generate_goal",
@@ -69,11 +62,13 @@ __all__ = [
     "is_viable",
     "load_goal",
     "load_goal_set",
+    "load_shipped_goals",
     "make_viable",
     "place_goal",
     "procedural_fresco_heights",
     "random_shift",
     "save_goal",
+    "sand_config_for",
     "save_goal_set",
     "viability_report",
 ]
