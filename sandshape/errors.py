@@ -11,3 +11,7 @@ class GoalFileError(SandshapeError, ValueError):
 
 class ConfigError(SandshapeError, ValueError):
     """A configuration value or command-line parameter is impossible."""
+
+
+class OutputError(SandshapeError, OSError):
+    """An output cannot be written where asked (collision, bad folder, full disk, ...)."""

@@ -44,12 +44,13 @@ def new_figure(figsize: tuple[float, float]) -> Figure:
 
 
 def save_figure(figure: Figure, path: Path | str, dpi: int = 100) -> Path:
-    """Write ``figure`` as a PNG (creating the folder); returns the path."""
-    path = Path(path)
-    if path.parent != Path():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=dpi, format="png")
-    return path
+    """Write ``figure`` atomically in the format its suffix names (``.png``, ``.pdf``, ...).
+
+    Missing folders are created; returns the real path written. See ``sandshape.atomic``.
+    """
+    from sandshape.atomic import save_figure as save_atomically
+
+    return save_atomically(figure, path, dpi=dpi)
 
 
 def outline_segments(mask: np.ndarray, cell_cm: float) -> np.ndarray:

@@ -1,8 +1,14 @@
-"""Typer commands. Each module parses flags, calls the library and prints; no logic lives here."""
+"""Typer commands. Each module parses flags, calls the library and prints; no logic lives here.
+
+Exit codes of every command: 0 success, 1 an error the user can fix (one ``error: ...`` line on
+stderr), 2 a usage error (Typer: unknown flag, bad value), 130 interrupted by Ctrl-C (nothing
+half-written). ``goals check`` adds 3 for "the file loads but some goals break the rules".
+"""
 
 from __future__ import annotations
 
 import functools
+import warnings
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -12,16 +18,73 @@ from sandshape.errors import SandshapeError
 
 F = TypeVar("F", bound=Callable)
 
+#: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
+
+#: Exit code of an error the user can fix.
+EXIT_ERROR = 1
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    typer.echo(f"warning: {message}", err=True)
+
 
 def user_errors(command: F) -> F:
-    """Turn a user-facing error into one line on stderr and exit code 1, never a traceback."""
+    """Run a command so users see one line per problem, never a traceback.
+
+    ``SandshapeError`` and ``OSError`` (missing file, full disk, no permission) become
+    ``error: ...`` and exit 1; Ctrl-C becomes ``interrupted`` and exit 130; Python warnings
+    print as one ``warning: ...`` line each, without source lines.
+    """
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
         try:
-            return command(*args, **kwargs)
-        except (SandshapeError, FileNotFoundError, IsADirectoryError, PermissionError) as err:
+            with warnings.catch_warnings():
+                warnings.simplefilter("default")
+                warnings.showwarning = _one_line_warning
+                return command(*args, **kwargs)
+        except (SandshapeError, OSError) as err:
             typer.echo(f"error: {err}", err=True)
-            raise typer.Exit(code=1) from None
+            raise typer.Exit(code=EXIT_ERROR) from None
+        except KeyboardInterrupt:
+            typer.echo("interrupted (nothing half-written)", err=True)
+            raise typer.Exit(code=EXIT_INTERRUPTED) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def check_seed(seed: int, flag: str = "--seed") -> int:
+    """A seed must be a non-negative integer (``numpy.random.default_rng`` refuses others)."""
+    from sandshape.errors import ConfigError
+
+    if seed < 0:
+        raise ConfigError(f"{flag} must be >= 0, got {seed}")
+    return seed
+
+
+def goal_box_configs(path, goals):
+    """``(SandConfig, EnvConfig)`` of the box a goal file's grid describes.
+
+    A file's grid or cell size the simulator or environment cannot use is reported as what the
+    user did (the file's grid), not as a parameter they never set.
+    """
+    from sandshape.env.config import EnvConfig
+    from sandshape.errors import ConfigError
+    from sandshape.sim.config import SandConfig
+
+    rows, cols = goals.shape
+    size = f"{rows} x {cols} cells of {goals.cell_size * 1e3:g} mm"
+    box = f"{cols * goals.cell_size * 100:g} x {rows * goals.cell_size * 100:g} cm"
+    try:
+        sand = SandConfig(grid_shape=goals.shape, cell_size=goals.cell_size, h0=goals.h0)
+        env = EnvConfig(sand=sand)
+    except ConfigError as err:
+        default = EnvConfig()
+        raise ConfigError(
+            f"{path}: the goal's grid ({size}, a {box} box) is not a box sandshape can simulate"
+            f" and plan in; use the default grid of {default.sand.grid_shape[0]} x "
+            f"{default.sand.grid_shape[1]} cells of {default.sand.cell_size * 1e3:g} mm "
+            f"(detail: {err})"
+        ) from None
+    return sand, env

@@ -6,13 +6,17 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import check_seed, user_errors
 from sandshape.errors import ConfigError
 
 
 @user_errors
 def demo(
-    out: Path = typer.Option(Path("sandshape-demo.png"), "--out", help="PNG to write."),
+    out: Path = typer.Option(
+        Path("sandshape-demo.png"),
+        "--out",
+        help="Figure to write; the suffix picks the format (.png, .pdf, .svg, ...).",
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the stroke's random start offset."),
     depth_mm: float = typer.Option(
         25.0, "--depth", help="Tool bottom below the flat sand surface [mm]."
@@ -22,8 +26,12 @@ def demo(
     """Press the tool into a flat bed, plough a straight line and lift: trench, berm, walls."""
     import numpy as np
 
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.sim import SandConfig, SandSim
     from sandshape.viz import new_figure, plot_cross_section, plot_height_map, save_figure
+
+    check_seed(seed)
+    paths = prepare_outputs([Output("--out", out, kind="figure")])
 
     config = SandConfig()
     box_x, box_y = config.box_size
@@ -91,7 +99,7 @@ def demo(
         family="monospace",
     )
     figure.tight_layout()
-    path = save_figure(figure, out, dpi=100)
+    path = save_figure(figure, paths["--out"], dpi=100)
     typer.echo(f"wrote {path}")
     typer.echo(f"volume drift {drift:.1e}, max slope {slope_deg:.1f} deg")
 

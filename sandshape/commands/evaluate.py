@@ -6,7 +6,12 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import goal_box_configs, user_errors
+from sandshape.errors import ConfigError
+
+#: Largest --episodes without --max-episodes: far above any real benchmark (the paper: 100),
+#: low enough that a typo cannot fill the memory with per-episode results.
+MAX_EPISODES = 1_000_000
 
 
 @user_errors
@@ -19,7 +24,12 @@ def evaluate(
     goals: Path = typer.Option(
         None, "--goals", help="Goal set file; default the shipped test set goals/test.npz."
     ),
-    episodes: int = typer.Option(100, "--episodes", help="Number of paired episodes."),
+    episodes: int = typer.Option(
+        100, "--episodes", help="Number of paired episodes (at most --max-episodes)."
+    ),
+    max_episodes: int = typer.Option(
+        MAX_EPISODES, "--max-episodes", help="Raise to run more episodes than this guard allows."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of goals, placements and starts."),
     json_path: Path = typer.Option(None, "--json", help="Write summary and per-episode JSON."),
     csv_path: Path = typer.Option(None, "--csv", help="Write per-episode CSV."),
@@ -31,21 +41,39 @@ def evaluate(
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
 
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
     from sandshape.goals import default_goal_set_path, load_goal_set
 
+    if episodes > max_episodes:
+        raise ConfigError(
+            f"--episodes {episodes} exceeds the limit of {max_episodes} episodes (results of "
+            "every episode are kept in memory); pass --max-episodes to raise the limit"
+        )
     names = parse_methods(method)
     config = EvalConfig(episodes=episodes, seed=seed, batch_size=batch_size, workers=workers)
-    goal_set = load_goal_set(goals if goals is not None else default_goal_set_path("test"))
+    goals_path = goals if goals is not None else default_goal_set_path("test")
+    # Every output is checked before the evaluation starts, not after it.
+    paths = prepare_outputs(
+        [
+            Output("--json", json_path),
+            Output("--csv", csv_path),
+            Output("--plots", plots, kind="folder", members=("metrics.png", "episode_*.png")),
+        ],
+        {"--goals": goals_path},
+    )
+    goal_set = load_goal_set(goals_path)
+    goal_box_configs(goals_path, goal_set)
     result = run_evaluation(names, goal_set, config, progress=progress)
     console = Console()
     report.print_report(result, console)
     if json_path:
-        console.print(f"JSON written to {report.write_json(result, json_path)}")
+        written = report.write_json(result, paths["--json"])
+        console.print(f"JSON written to {written}", markup=False)
     if csv_path:
-        console.print(f"CSV written to {report.write_csv(result, csv_path)}")
+        console.print(f"CSV written to {report.write_csv(result, paths['--csv'])}", markup=False)
     if plots:
-        bars = report.plot_metrics(result, plots / "metrics.png")
-        report.plot_episodes(result, plots, goal_set.cell_size)
-        console.print(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)")
+        bars = report.plot_metrics(result, paths["--plots"] / "metrics.png")
+        report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
+        console.print(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)", markup=False)

@@ -10,11 +10,19 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import check_seed, goal_box_configs, user_errors
+
+#: Exit code of ``goals check`` for a file that loads but has goals breaking the goal rules
+#: (1 is "cannot be read or used", 2 Typer's usage error).
+EXIT_BREAKS_RULES = 3
+
+#: Largest --count: 4 families x 100,000 goals of 32 x 32 cells is 3.3 GB of heights.
+MAX_GOALS_PER_FAMILY = 100_000
 
 app = typer.Typer(
     help="Goal height maps: generate sets, show them, check a user's goal file.",
     no_args_is_help=True,
+    rich_markup_mode=None,  # plain help texts: "[mm]" is a unit, not markup
 )
 
 
@@ -45,28 +53,38 @@ def generate(
     preview: Path = typer.Option(None, "--preview", help="Also write a PNG gallery here."),
 ) -> None:
     """Generate a goal set and write it as a byte-reproducible .npz."""
+    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.errors import ConfigError
     from sandshape.goals import generate_goal_set
 
+    check_seed(seed)
+    if count > MAX_GOALS_PER_FAMILY:
+        raise ConfigError(
+            f"--count {count} exceeds the limit of {MAX_GOALS_PER_FAMILY} goals per family; "
+            "generate several sets with different --seed values and load them one at a time"
+        )
     if out is None:
         out = Path(f"goals_{goal_type.value}_{split.value}_seed{seed}_n{count}.npz")
     if out.suffix.lower() != ".npz":
-        from sandshape.errors import ConfigError
-
         raise ConfigError(f"--out must end in .npz, got {out}")
+    inputs = {f"--mesh {m}": m for m in mesh or []}
+    paths = prepare_outputs(
+        [Output("--out", out), Output("--preview", preview, kind="figure")], inputs
+    )
     start = time.perf_counter()
     goals = generate_goal_set(
         goal_type.value, count, seed, split.value, meshes=mesh or None, progress=True
     )
     elapsed = time.perf_counter() - start
-    goals.save(out)
+    written = goals.save(paths["--out"])
     typer.echo(
-        f"wrote {len(goals)} goals to {out} ({out.stat().st_size / 1024:.0f} KiB, "
+        f"wrote {len(goals)} goals to {written} ({written.stat().st_size / 1024:.0f} KiB, "
         f"generated in {elapsed:.1f} s)"
     )
     if preview is not None:
         from sandshape.goals.preview import save_gallery
 
-        typer.echo(f"preview: {save_gallery(goals, preview)}")
+        typer.echo(f"preview: {save_gallery(goals, paths['--preview'])}")
 
 
 def _summary_rows(goals) -> list[tuple[str, ...]]:
@@ -95,25 +113,29 @@ def show(
 ) -> None:
     """Print a table of a goal set (count, area, depth per family) and write a PNG gallery."""
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.goals import load_goal_set
     from sandshape.goals.preview import save_gallery
 
+    gallery = out if out is not None else file.with_suffix(".png")
+    paths = prepare_outputs([Output("--out", gallery, kind="figure")], {"FILE": file})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         goals = load_goal_set(file)
-    table = Table(title=f"{file}: {len(goals)} goals on {goals.shape[0]} x {goals.shape[1]} cells")
+    title = f"{file}: {len(goals)} goals on {goals.shape[0]} x {goals.shape[1]} cells"
+    table = Table(title=escape(title))
     for name in ("family", "count", "area cm²", "mean", "depth mm", "mean"):
         table.add_column(name, justify="left" if name == "family" else "right")
     for row in _summary_rows(goals):
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))
     console = Console()
     console.print(table)
     for w in caught:
         typer.echo(f"warning: {w.message}", err=True)
-    path = save_gallery(goals, out if out is not None else file.with_suffix(".png"))
-    typer.echo(f"gallery: {path}")
+    typer.echo(f"gallery: {save_gallery(goals, paths['--out'])}")
 
 
 @app.command("check")
@@ -121,16 +143,16 @@ def show(
 def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.csv).")) -> None:
     """Validate a goal file: say what is wrong, or how far each goal is from viable.
 
-    Exit code 0 when every goal passes the goal rules, 1 when the file cannot be used, 2 when
-    it loads but some goals break the rules (not viable, too large or deep, one stroke, ...).
+    Exit code 0 when every goal passes the goal rules, 1 when the file cannot be read or used
+    (missing, corrupt, wrong units, ...), 2 for a usage error (unknown flag), 3 when it loads
+    but some goals break the rules (not viable, too large or deep, one stroke, ...).
     """
     from sandshape.goals import goal_rule_violations, load_goal_set, viability_report
-    from sandshape.sim import SandConfig
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         goals = load_goal_set(file)
-    config = SandConfig(grid_shape=goals.shape, cell_size=goals.cell_size, h0=goals.h0)
+    config, _ = goal_box_configs(file, goals)
     typer.echo(
         f"{file}: {len(goals)} goal(s) on {goals.shape[0]} x {goals.shape[1]} cells of "
         f"{goals.cell_size * 1e3:g} mm, h0 = {goals.h0 * 1e3:g} mm"
@@ -148,7 +170,7 @@ def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.cs
         typer.echo(f"... and {failing - 20} more")
     if failing:
         typer.echo(f"{failing} of {len(goals)} goal(s) break the goal rules", err=True)
-        raise typer.Exit(code=2)
+        raise typer.Exit(code=EXIT_BREAKS_RULES)
     depths, areas = goals.depths * 1e3, goals.areas * 1e4
     typer.echo(
         f"ok: all {len(goals)} goal(s) pass the goal rules (depth "

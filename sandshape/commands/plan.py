@@ -7,8 +7,10 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.atomic import write_text_atomic
+from sandshape.commands import goal_box_configs, user_errors
 from sandshape.errors import ConfigError
+from sandshape.goals.goal import GoalSet
 
 
 def parse_point(text: str) -> tuple[float, float, float]:
@@ -21,6 +23,18 @@ def parse_point(text: str) -> tuple[float, float, float]:
     if len(point) != 3 or not all(abs(v) < 10 for v in point):
         raise ConfigError(f"--start must be X,Y,Z in metres (box frame), got {text!r}")
     return point  # type: ignore[return-value]
+
+
+def check_start(point, env) -> None:
+    """A start must lie in the workspace, not below the flat sand surface (ConfigError)."""
+    high = env.workspace_high
+    inside = all(0.0 <= v <= hi for v, hi in zip(point, high, strict=True))
+    if not inside or point[2] < env.sand.h0:
+        x, y, z = point
+        raise ConfigError(
+            f"--start {x:g},{y:g},{z:g} lies outside the workspace: x in [0, {high[0]:g}], "
+            f"y in [0, {high[1]:g}], z in [{env.sand.h0:g} (the sand surface), {high[2]:g}] m"
+        )
 
 
 @user_errors
@@ -47,25 +61,29 @@ def plan(
     """Plan B-CPP for a goal: regions, waypoints, path length and expected steps."""
     import numpy as np
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
-    from sandshape.env.config import EnvConfig
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.goals import load_goal
     from sandshape.planners import plan_bcpp
-    from sandshape.sim.config import SandConfig
 
-    target = load_goal(goal, index=index)
-    sand = SandConfig(grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0)
-    env = EnvConfig(sand=sand)
-    box_x, box_y = sand.box_size
-    origin = np.array(
-        parse_point(start) if start else (box_x / 2, box_y / 2, sand.h0 + env.start_clearance)
+    point = parse_point(start) if start else None
+    paths = prepare_outputs(
+        [Output("--out", out), Output("--plot", plot, kind="figure")], {"GOAL": goal}
     )
+    target = load_goal(goal, index=index)
+    sand, env = goal_box_configs(goal, GoalSet.from_goals([target]))
+    box_x, box_y = sand.box_size
+    if point is not None:
+        check_start(point, env)
+    # One validated start for the plan and for --simulate alike.
+    origin = np.array(point or (box_x / 2, box_y / 2, sand.h0 + env.start_clearance))
     coverage = plan_bcpp(target.heights, target.mask(), origin, sand)
     console = Console()
-    table = Table(title=f"B-CPP plan for {goal.name} ({target.family})")
+    table = Table(title=escape(f"B-CPP plan for {goal.name} ({target.family})"))
     for column in ("region", "centroid x, y [cm]", "goal cells", "B-cells", "waypoints"):
-        table.add_column(column, justify="right")
+        table.add_column(escape(column), justify="right")
     for region in coverage.regions:
         cx, cy = (100 * v for v in region.centroid)
         table.add_row(
@@ -81,16 +99,15 @@ def plan(
         f"{len(coverage.regions)} regions, {len(coverage.waypoints)} waypoints, "
         f"path {coverage.path_length:.3f} m, expected {steps} steps"
     )
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({**coverage.to_dict(), "expected_steps": steps}, indent=1) + "\n")
-    console.print(f"waypoints written to {out}")
+    text = json.dumps({**coverage.to_dict(), "expected_steps": steps}, indent=1) + "\n"
+    console.print(f"waypoints written to {write_text_atomic(paths['--out'], text)}", markup=False)
     if simulate:
-        _simulate(target, env, origin, plot, console)
+        _simulate(target, env, origin, paths.get("--plot"), console)
     elif plot:
         from sandshape.viz import plot_plan
 
-        plot_plan(target.heights, coverage.waypoints, origin, sand, plot)
-        console.print(f"plan plot written to {plot}")
+        written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
+        console.print(f"plan plot written to {written}", markup=False)
 
 
 def _simulate(target, env, origin, plot, console) -> None:
@@ -115,10 +132,10 @@ def _simulate(target, env, origin, plot, console) -> None:
 
         initial = np.full_like(target.heights, env.sand.h0)
         final = result.final[0]
-        plot_height_maps(
+        written = plot_height_maps(
             [initial, final, target.heights, final - target.heights],
             ["before", "after B-CPP", "goal", "after − goal"],
             plot,
             config=env.sand,
         )
-        console.print(f"before/after/goal plot written to {plot}")
+        console.print(f"before/after/goal plot written to {written}", markup=False)

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 import zlib
+from collections import deque
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
@@ -168,11 +170,44 @@ def run_episodes(
     return MethodResult(method, values, snapshots, elapsed)
 
 
-def _limit_threads() -> None:
+def _init_worker() -> None:
+    # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
+    # workers), so the user sees one line and no traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Worker processes share the cores: one numba thread each avoids oversubscription.
     import numba
 
     numba.set_num_threads(1)
+
+
+def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None:
+    """Run jobs on ``workers`` processes, at most two per worker in flight, results in order.
+
+    A bounded window keeps memory flat however many episodes there are (every submitted job
+    holds a pickled copy of its arguments). On Ctrl-C the workers are killed at once.
+    """
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker)
+    pending: deque = deque()
+    todo = iter(jobs)
+    try:
+        while True:
+            while len(pending) < 2 * workers:
+                job = next(todo, None)
+                if job is None:
+                    break
+                name, part = job
+                future = pool.submit(run_episodes, name, goals, part, config, env_config)
+                pending.append((name, len(part), future))
+            if not pending:
+                break
+            name, size, future = pending.popleft()
+            collect(name, size, future.result())
+    except BaseException:
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def evaluate(
@@ -217,23 +252,20 @@ def evaluate(
     bar = tqdm(
         total=config.episodes * len(names), unit="episode", disable=not progress, desc="evaluating"
     )
-    if config.workers == 1:
-        for name, part in jobs:
-            parts[name].append(run_episodes(name, goals, part, config, env_config))
-            bar.update(len(part))
-    else:
-        workers = min(config.workers, len(jobs), os.cpu_count() or 1)
-        with ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), initializer=_limit_threads
-        ) as pool:
-            futures = [
-                (name, len(part), pool.submit(run_episodes, name, goals, part, config, env_config))
-                for name, part in jobs
-            ]
-            for name, size, future in futures:
-                parts[name].append(future.result())
-                bar.update(size)
-    bar.close()
+
+    def collect(name: str, size: int, result: MethodResult) -> None:
+        parts[name].append(result)
+        bar.update(size)
+
+    try:
+        if config.workers == 1:
+            for name, part in jobs:
+                collect(name, len(part), run_episodes(name, goals, part, config, env_config))
+        else:
+            workers = min(config.workers, len(jobs), os.cpu_count() or 1)
+            _run_in_pool(jobs, workers, goals, config, env_config, collect)
+    finally:
+        bar.close()
     results = {name: MethodResult.concatenate(parts[name]) for name in names}
     return Evaluation(
         names, results, config, np.asarray(goals.families), time.perf_counter() - started

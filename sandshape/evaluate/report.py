@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sandshape.atomic import atomic_write, real_path, save_figure, write_text_atomic
 from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
 from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars
 
@@ -53,14 +54,16 @@ def _cell(entry: dict) -> str:
 
 def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None = None):
     """A rich table like the paper's Table I."""
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=title)
+    # Escaped: rich would read the units "[mm]", "[steps]" as markup tags and drop them.
+    table = Table(title=escape(title))
     table.add_column("Method")
     for metric in METRIC_NAMES:
-        table.add_column(METRIC_LABELS[metric], justify="right")
+        table.add_column(escape(METRIC_LABELS[metric]), justify="right")
     for row in summary_rows(evaluation, episodes):
-        table.add_row(row["method"].upper(), *(_cell(row[m]) for m in METRIC_NAMES))
+        table.add_row(escape(row["method"].upper()), *(_cell(row[m]) for m in METRIC_NAMES))
     return table
 
 
@@ -78,7 +81,8 @@ def print_report(evaluation: Evaluation, console=None) -> None:
         console.print(render_table(evaluation, f"{family} ({subset.size} episodes)", subset))
     console.print(
         f"Mann-Whitney U (two-sided) of {first} against each other method: "
-        f"** p < 0.01, *** p < 0.001.  Wall time {evaluation.wall_time_s:.1f} s."
+        f"** p < 0.01, *** p < 0.001.  Wall time {evaluation.wall_time_s:.1f} s.",
+        markup=False,
     )
 
 
@@ -111,25 +115,21 @@ def to_json(evaluation: Evaluation) -> dict:
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_json(evaluation), indent=1) + "\n")
-    return path
+    """Write ``to_json`` atomically; returns the real path written."""
+    return write_text_atomic(path, json.dumps(to_json(evaluation), indent=1) + "\n")
 
 
 def write_csv(evaluation: Evaluation, path: Path) -> Path:
     """One row per (method, episode)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     families = family_of_episodes(evaluation)
     keys = list(next(iter(evaluation.results.values())).values)
-    with path.open("w", newline="") as handle:
+    with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["method", *keys, "family"])
         for method, result in evaluation.results.items():
             for i in range(len(result.values["episode"])):
                 writer.writerow([method, *(result.values[k][i].item() for k in keys), families[i]])
-    return path
+    return real_path(path)
 
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
@@ -162,11 +162,10 @@ def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"{evaluation.config.episodes} paired episodes (mean ± std)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> list[Path]:
@@ -177,7 +176,6 @@ def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> 
     import matplotlib.pyplot as plt
 
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
     written = []
     first = evaluation.results[evaluation.methods[0]]
     for episode, (goal, _) in sorted(first.snapshots.items()):
@@ -203,8 +201,8 @@ def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> 
                 fig.colorbar(shown, ax=ax, fraction=0.046)
         fig.suptitle(f"episode {episode}")
         fig.tight_layout()
-        path = directory / f"episode_{episode:03d}.png"
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        try:
+            written.append(save_figure(fig, directory / f"episode_{episode:03d}.png", dpi=100))
+        finally:
+            plt.close(fig)
     return written

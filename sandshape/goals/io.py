@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 import sandshape
+from sandshape.atomic import atomic_write, real_path
 from sandshape.errors import GoalFileError
 from sandshape.goals.goal import GOAL_MASK_TOL, Goal, GoalSet
 from sandshape.goals.viability import warn_if_not_viable
@@ -55,8 +56,10 @@ _TEXT_SUFFIXES = (".txt", ".csv")
 def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
     """An ``.npz`` whose bytes depend only on ``arrays`` (fixed zip dates, sorted order)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with (
+        atomic_write(path) as handle,
+        zipfile.ZipFile(handle, "w", zipfile.ZIP_DEFLATED) as archive,
+    ):
         for name in arrays:
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
@@ -64,7 +67,7 @@ def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> Path:
             buffer = io.BytesIO()
             np.lib.format.write_array(buffer, np.asarray(arrays[name]), allow_pickle=False)
             archive.writestr(info, buffer.getvalue(), compresslevel=9)
-    return path
+    return real_path(path)
 
 
 def _text(value: str) -> np.ndarray:
@@ -109,11 +112,10 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
                 "params": _text(json.dumps([goal.params], sort_keys=True, allow_nan=False)),
             },
         )
-    path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".npy":
-        with path.open("wb") as f:
+        with atomic_write(path) as f:
             np.lib.format.write_array(f, np.asarray(goal.heights, dtype="<f8"), allow_pickle=False)
-        return path
+        return real_path(path)
     if suffix in _TEXT_SUFFIXES:
         rows, cols = goal.shape
         wr, wc = TEXT_FORMAT_SHAPE
@@ -128,8 +130,9 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
         window = goal.heights[r0 : r0 + wr, c0 : c0 + wc]
         absolute_mm = TEXT_FORMAT_H0_MM - (goal.h0 - window) * 1e3
         delimiter = "," if suffix == ".csv" else " "
-        np.savetxt(path, absolute_mm, fmt="%.6f", delimiter=delimiter)
-        return path
+        with atomic_write(path) as f:
+            np.savetxt(f, absolute_mm, fmt="%.6f", delimiter=delimiter)
+        return real_path(path)
     raise GoalFileError(f"cannot write goal format {path.suffix!r}; use .npz, .npy, .txt or .csv")
 
 

@@ -35,8 +35,9 @@ def save_gallery(goals: GoalSet, path: str | Path, max_goals: int = 16) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    from sandshape.atomic import figure_format, save_figure
+
+    figure_format(path)  # refuse an unwritable suffix before drawing
     idx = gallery_indices(goals, max_goals)
     n = len(idx)
     ncols = min(4, n)
@@ -60,6 +61,7 @@ def save_gallery(goals: GoalSet, path: str | Path, max_goals: int = 16) -> Path:
         ax.axis("off")
     if image is not None:
         fig.colorbar(image, ax=axes, shrink=0.8, label="height above floor [mm]")
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure(fig, path, dpi=80)
+    finally:
+        plt.close(fig)

@@ -44,7 +44,7 @@ def test_check_reports_how_far_from_viable(tmp_path):
     config = SandConfig()
     np.save(tmp_path / "steep.npy", pit(config, slice(13, 18), slice(13, 18), 0.02))
     result = runner.invoke(app, ["check", str(tmp_path / "steep.npy")])
-    assert result.exit_code == 2
+    assert result.exit_code == 3  # loads, breaks the rules (1: unreadable, 2: usage error)
     assert "not viable" in result.output and "worst by 14.23 mm" in result.output
 
 
