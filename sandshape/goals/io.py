@@ -17,9 +17,13 @@ Grids smaller than the box are embedded centred (filled with ``h0``); larger one
 
 from __future__ import annotations
 
+import errno
 import io
 import json
+import os
+import tokenize
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +49,10 @@ ABOVE_H0_TOL = 1e-6
 
 #: A metres height map above this is surely in millimetres [m].
 MILLIMETRE_HINT = 1.0
+
+#: Largest goal grid read from a file's own grid (no config given) [cells]; the
+#: ``SANDSHAPE_MAX_GOAL_CELLS`` environment variable raises it.
+MAX_GOAL_CELLS = 256 * 256
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _TEXT_SUFFIXES = (".txt", ".csv")
@@ -163,8 +171,14 @@ def _load_numpy(path: Path, kind: str):
         loaded = np.load(path, allow_pickle=False)
         if isinstance(loaded, np.lib.npyio.NpzFile):
             with loaded:
-                return {name: loaded[name] for name in loaded.files}
+                members = {name: loaded[name] for name in loaded.files}
+            for name, value in members.items():
+                if not isinstance(value, np.ndarray):  # a zip member that is no .npy
+                    raise GoalFileError(f"{path}: member {name!r} is not a NumPy array")
+            return members
         return loaded
+    except GoalFileError:
+        raise
     except ValueError as err:
         # np.load takes anything that is neither .npy nor a zip archive for a pickle
         if not _has_numpy_magic(path):
@@ -176,6 +190,12 @@ def _load_numpy(path: Path, kind: str):
         raise GoalFileError(f"{path}: not a readable {kind} file ({err})") from None
     except (zipfile.BadZipFile, OSError, EOFError) as err:
         raise GoalFileError(f"{path}: corrupt or unreadable {kind} file ({err})") from None
+    except (SyntaxError, tokenize.TokenError, zlib.error, KeyError, TypeError, IndexError) as err:
+        # a damaged .npy header (parsed as a Python literal) or a damaged compressed member
+        detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise GoalFileError(
+            f"{path}: corrupt {kind} file (damaged header or member: {detail})"
+        ) from None
 
 
 def _has_numpy_magic(path: Path) -> bool:
@@ -216,7 +236,11 @@ def _open_text(path: Path) -> np.ndarray:
 
 
 def _numeric(array: np.ndarray, path: Path) -> np.ndarray:
-    if array.dtype.kind not in "biuf":
+    if array.dtype.kind == "b":
+        raise GoalFileError(
+            f"{path}: heights are booleans (a mask?); a goal is heights in metres above the floor"
+        )
+    if array.dtype.kind not in "iuf":
         raise GoalFileError(f"{path}: heights must be numbers, got dtype {array.dtype}")
     return array.astype(np.float64)
 
@@ -276,17 +300,92 @@ def _check_grid(value: np.ndarray, expected: float, name: str, path: Path) -> fl
     return number
 
 
+def _scalar(data: dict, name: str, path: Path) -> float:
+    value = data[name]
+    if value.dtype.kind not in "iuf" or value.size != 1:
+        raise GoalFileError(
+            f"{path}: entry {name!r} must be one number [m], got dtype {value.dtype}, "
+            f"shape {value.shape}"
+        )
+    return float(value.reshape(()))
+
+
+def _check_format(data: dict, path: Path) -> None:
+    """Refuse files of another format or of a newer version than this reader knows."""
+    if "format" in data:
+        name = data["format"]
+        if name.dtype.kind != "U" or name.size != 1 or str(name.reshape(())) != FORMAT_NAME:
+            raise GoalFileError(
+                f"{path}: 'format' is {name.reshape(-1)[:1].tolist()} not {FORMAT_NAME!r}; "
+                "not a sandshape goal file"
+            )
+    if "version" in data:
+        version = data["version"]
+        if version.dtype.kind not in "iu" or version.size != 1:
+            raise GoalFileError(f"{path}: 'version' must be one integer")
+        if int(version.reshape(())) > FORMAT_VERSION or int(version.reshape(())) < 1:
+            raise GoalFileError(
+                f"{path}: goal file format version {int(version.reshape(()))}; this sandshape "
+                f"reads version {FORMAT_VERSION} (a newer sandshape wrote it? upgrade)"
+            )
+
+
+def _seeds(data: dict, n: int, path: Path) -> np.ndarray:
+    if "seeds" not in data:
+        return np.full(n, -1, dtype=np.int64)
+    seeds = data["seeds"]
+    if seeds.dtype.kind not in "iu":
+        raise GoalFileError(f"{path}: 'seeds' must be integers, got dtype {seeds.dtype}")
+    flat = seeds.reshape(-1)
+    if flat.dtype.kind == "u" and flat.size and int(flat.max()) > np.iinfo(np.int64).max:
+        i = int(np.argmax(flat))
+        raise GoalFileError(
+            f"{path}: seed {int(flat[i])} of goal {i} is >= 2**63; sandshape's goal seeds are "
+            "signed 64-bit (generated ones are below 2**63)"
+        )
+    return flat.astype(np.int64)
+
+
+def _params(data: dict, n: int, path: Path) -> list:
+    if "params" not in data:
+        return [{}] * n
+    raw = data["params"]
+    if raw.dtype.kind != "U" or raw.size != 1:
+        raise GoalFileError(f"{path}: 'params' must be one JSON text")
+    try:
+        params = json.loads(str(raw.reshape(())))
+    except json.JSONDecodeError as err:
+        raise GoalFileError(f"{path}: 'params' is not valid JSON ({err})") from None
+    if isinstance(params, dict):
+        params = [params]
+    if not isinstance(params, list) or not all(isinstance(p, dict) for p in params):
+        raise GoalFileError(f"{path}: 'params' must be a JSON list of objects, one per goal")
+    return params
+
+
+def _goal_cell_limit() -> int:
+    return int(os.environ.get("SANDSHAPE_MAX_GOAL_CELLS", MAX_GOAL_CELLS))
+
+
 def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
     data = _open_npz(path)
     missing = [k for k in ("heights", "cell_size", "h0") if k not in data]
     if missing:
         raise GoalFileError(f"{path}: not a sandshape goal file (missing {', '.join(missing)})")
+    _check_format(data, path)
     heights = _numeric(data["heights"], path)
     single = heights.ndim == 2
-    cell_size = float(np.asarray(data["cell_size"]).reshape(-1)[0])
-    h0 = float(np.asarray(data["h0"]).reshape(-1)[0])
+    cell_size = _scalar(data, "cell_size", path)
+    h0 = _scalar(data, "h0", path)
     if config is None:
         grid = heights.shape[-2:] if heights.ndim in (2, 3) else (32, 32)
+        limit = _goal_cell_limit()
+        if heights.ndim in (2, 3) and grid[0] * grid[1] > limit:
+            raise GoalFileError(
+                f"{path}: goal grid {grid[0]} x {grid[1]} cells exceeds the limit of {limit} "
+                "cells per goal (the default box is 32 x 32); set SANDSHAPE_MAX_GOAL_CELLS "
+                "to raise it"
+            )
         try:
             config = SandConfig(grid_shape=tuple(int(g) for g in grid), cell_size=cell_size, h0=h0)
         except Exception as err:  # ConfigError: the file's own grid values are impossible
@@ -296,15 +395,10 @@ def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
     heights = _validate_heights(heights[None] if single else heights, config, path, ndim=3)
     n = heights.shape[0]
     families = data.get("families", np.array(["user"] * n))
-    seeds = data.get("seeds", np.full(n, -1, dtype=np.int64))
-    if families.dtype.kind != "U" or seeds.dtype.kind not in "iu":
-        raise GoalFileError(f"{path}: 'families' must be unicode and 'seeds' integers")
-    try:
-        params = json.loads(str(data["params"])) if "params" in data else [{}] * n
-    except json.JSONDecodeError as err:
-        raise GoalFileError(f"{path}: 'params' is not valid JSON ({err})") from None
-    if isinstance(params, dict):
-        params = [params]
+    if families.dtype.kind != "U":
+        raise GoalFileError(f"{path}: 'families' must be unicode text, got dtype {families.dtype}")
+    seeds = _seeds(data, n, path)
+    params = _params(data, n, path)
     if not (len(families.reshape(-1)) == len(seeds.reshape(-1)) == len(params) == n):
         raise GoalFileError(f"{path}: metadata lengths do not match the {n} height maps")
     try:
@@ -315,6 +409,11 @@ def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
 
 def _read(path: str | Path, config: SandConfig | None) -> GoalSet:
     path = Path(path)
+    try:
+        os.stat(path)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            raise GoalFileError(f"{path}: symlink loop (the link points back at itself)") from None
     if not path.exists():
         raise GoalFileError(f"goal file not found: {path}")
     if not path.is_file():
