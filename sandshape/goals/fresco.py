@@ -18,6 +18,7 @@ import numpy as np
 
 from sandshape.errors import GoalFileError
 from sandshape.goals.goal import Goal
+from sandshape.goals.quantise import quantise_heights, quantise_params
 from sandshape.goals.shapes import cell_centres_mm, random_star_polygon, rasterise_polygon
 from sandshape.goals.viability import MAX_GOAL_DEPTH, goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
@@ -339,7 +340,9 @@ def fragment_goal_from_mesh(
     depth = np.clip(config.h0 - bottom, 0.0, None)
     depth[~np.isfinite(bottom)] = 0.0
     raw_depth = float(depth.max())
-    heights = make_viable(config.h0 - np.minimum(depth, MAX_GOAL_DEPTH), config)
+    heights = quantise_heights(
+        make_viable(config.h0 - np.minimum(depth, MAX_GOAL_DEPTH), config), config.h0
+    )
     problems = goal_rule_violations(heights, config)
     if problems:
         raise GoalFileError(
@@ -358,4 +361,4 @@ def fragment_goal_from_mesh(
         "lift_mm": PAINTED_FACE_LIFT * 1e3,
         "offset_mm": (offset * 1e3).tolist(),
     }
-    return Goal(heights, c, config.h0, "fresco", seed, params)
+    return Goal(heights, c, config.h0, "fresco", seed, quantise_params(params))

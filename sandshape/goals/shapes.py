@@ -17,6 +17,7 @@ from skimage.draw import polygon2mask
 
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import PLACEMENT_WINDOW, Goal, GoalSet
+from sandshape.goals.quantise import quantise_heights, quantise_params
 from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
@@ -188,10 +189,10 @@ def finish_goal(draw: Callable[[], Draw], family: str, config: SandConfig, seed:
     last: list[str] = []
     for attempt in range(MAX_ATTEMPTS):
         raw, params = draw()
-        heights = make_viable(raw, config)
+        heights = quantise_heights(make_viable(raw, config), config.h0)  # bit-stable bytes
         last = goal_rule_violations(heights, config)
         if not last:
-            params = params | {"attempt": attempt}
+            params = quantise_params(params | {"attempt": attempt})
             return Goal(heights, config.cell_size, config.h0, family, seed, params)
     raise ConfigError(
         f"no {family} goal met the goal rules in {MAX_ATTEMPTS} draws (last: {'; '.join(last)})"

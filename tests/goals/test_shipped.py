@@ -11,7 +11,9 @@ from sandshape.goals import (
     generate_goal_set,
     goal_rule_violations,
     load_goal_set,
+    save_goal_set,
 )
+from sandshape.goals.quantise import HEIGHT_QUANTUM, quantise_heights
 from sandshape.sim import SandConfig
 
 TEST_SEED, TRAIN_SEED = 1000, 2000  # as in goals/README.md
@@ -36,13 +38,33 @@ def test_test_set_is_the_benchmark(test_set):
     assert all(goal_rule_violations(h, config) == [] for h in test_set.heights)
 
 
-def test_test_set_regenerates(test_set):
-    for family in GENERATED_FAMILIES:
-        fresh = generate_goal_set(family, 3, TEST_SEED, "test")
-        first = test_set.subset(np.flatnonzero(test_set.families == family)[:3])
-        np.testing.assert_array_equal(first.heights, fresh.heights)
-        np.testing.assert_array_equal(first.seeds, fresh.seeds)
-        assert first.params == fresh.params
+@pytest.mark.parametrize(
+    ("split", "count", "seed"), [("test", 100, TEST_SEED), ("train", 500, TRAIN_SEED)]
+)
+def test_every_shipped_goal_regenerates_bit_for_bit(split, count, seed, tmp_path):
+    """All goals of both sets, by the goals/README.md commands, equal the shipped bytes."""
+    shipped = load_goal_set(default_goal_set_path(split))
+    fresh = generate_goal_set("all", count, seed, split)
+    np.testing.assert_array_equal(shipped.heights, fresh.heights)
+    np.testing.assert_array_equal(shipped.seeds, fresh.seeds)
+    np.testing.assert_array_equal(shipped.families, fresh.families)
+    assert shipped.params == fresh.params
+    written = save_goal_set(fresh, tmp_path / f"{split}.npz")
+    assert written.read_bytes() == default_goal_set_path(split).read_bytes()
+
+
+def test_shipped_heights_are_quantised(test_set, train_set):
+    """Depths below h0 are whole multiples of HEIGHT_QUANTUM (what makes them bit-stable)."""
+    for goals in (test_set, train_set):
+        steps = (goals.h0 - goals.heights) / HEIGHT_QUANTUM
+        np.testing.assert_array_equal(steps, np.round(steps))
+
+
+def test_quantising_absorbs_last_bit_noise(test_set):
+    """A 1e-17 m perturbation (what another CPU's exp/sin gave) rounds back to the same bytes."""
+    heights = test_set.heights[np.flatnonzero(test_set.families == "fresco")]
+    noisy = heights + np.where(np.arange(heights.size).reshape(heights.shape) % 2, 1e-17, -1e-17)
+    np.testing.assert_array_equal(quantise_heights(noisy, test_set.h0), heights)
 
 
 def test_train_set_is_larger_and_disjoint(train_set, test_set):
@@ -53,9 +75,6 @@ def test_train_set_is_larger_and_disjoint(train_set, test_set):
     l_index = np.flatnonzero(train_set.families == "l")
     l_train = [train_set.params[i]["thickness_mm"] for i in l_index]
     assert max(l_train) <= 40
-    fresh = generate_goal_set("polygon", 2, TRAIN_SEED, "train")
-    first = train_set.subset(np.flatnonzero(train_set.families == "polygon")[:2])
-    np.testing.assert_array_equal(first.heights, fresh.heights)
 
 
 def test_shipped_files_are_small():
