@@ -211,7 +211,10 @@ def _check_location(spec: Output, real: Path) -> None:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputError(f"{name}: folder {existing} is not writable")
     if spec.kind == "figure":
-        figure_format(spec.path)
+        try:
+            figure_format(spec.path)
+        except OutputError as err:
+            raise OutputError(f"{spec.flag} {err}") from None
     elif spec.suffixes is not None and real.suffix.lower() not in spec.suffixes:
         raise OutputError(f"{name}: must end in " + " or ".join(spec.suffixes))
 
@@ -252,13 +255,13 @@ def prepare_outputs(
     sources = {flag: real_path(p) for flag, p in (inputs or {}).items() if p is not None}
     for spec in wanted:
         real = resolved[spec.flag]
-        _check_location(spec, real)
         for flag, source in sources.items():
             if _claims(spec, real, source):
                 raise OutputError(
                     f"{spec.flag} {spec.path} would overwrite the input {flag} {source}; "
                     "write the output elsewhere"
                 )
+        _check_location(spec, real)
     for i, first in enumerate(wanted):
         for second in wanted[i + 1 :]:
             a, b = resolved[first.flag], resolved[second.flag]
