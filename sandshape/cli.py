@@ -45,3 +45,17 @@ app.add_typer(goals_app, name="goals")
 from sandshape.commands.demo import demo  # noqa: E402
 
 app.command("demo")(demo)
+
+
+def run() -> None:
+    """Console entry point: ``app()`` with a Ctrl-C during start-up or argument parsing (outside
+    any command's own handling) also ending in one line and exit code 130."""
+    import sys
+
+    from sandshape.commands import EXIT_INTERRUPTED
+
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        sys.exit(EXIT_INTERRUPTED)

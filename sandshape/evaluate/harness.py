@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
+import threading
 import time
 import zlib
 from collections import deque
@@ -180,6 +182,18 @@ def _init_worker() -> None:
     numba.set_num_threads(1)
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None:
     """Run jobs on ``workers`` processes, at most two per worker in flight, results in order.
 
@@ -189,15 +203,23 @@ def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None
     pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker)
     pending: deque = deque()
     todo = iter(jobs)
+
+    def submit_window() -> None:
+        while len(pending) < 2 * workers:
+            job = next(todo, None)
+            if job is None:
+                return
+            name, part = job
+            future = pool.submit(run_episodes, name, goals, part, config, env_config)
+            pending.append((name, len(part), future))
+
     try:
+        # The first submissions start the workers; an ignored SIGINT is inherited through
+        # exec, so a Ctrl-C while they import cannot print a traceback from each of them.
+        with _sigint_ignored():
+            submit_window()
         while True:
-            while len(pending) < 2 * workers:
-                job = next(todo, None)
-                if job is None:
-                    break
-                name, part = job
-                future = pool.submit(run_episodes, name, goals, part, config, env_config)
-                pending.append((name, len(part), future))
+            submit_window()
             if not pending:
                 break
             name, size, future = pending.popleft()
