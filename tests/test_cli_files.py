@@ -265,3 +265,17 @@ def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path):
     assert "Traceback" not in text and "KeyboardInterrupt" not in text
     assert "interrupted" in text
     assert list(tmp_path.iterdir()) == []
+
+
+def test_tiny_cell_size_error_says_what_the_file_asks_for(tmp_path):
+    from sandshape.goals.io import _write_npz
+
+    heights = np.full((32, 32), 0.06)
+    heights[10:20, 10:20] = 0.05
+    path = _write_npz(
+        tmp_path / "fine.npz",
+        {"heights": heights, "cell_size": np.array(0.001), "h0": np.array(0.06)},
+    )
+    result = runner.invoke(app, ["goals", "check", str(path)])
+    _fails_in_one_line(result, "grid of 32 x 32 cells of 1 mm")
+    assert "sweep_step" not in result.output

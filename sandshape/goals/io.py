@@ -367,6 +367,21 @@ def _goal_cell_limit() -> int:
     return int(os.environ.get("SANDSHAPE_MAX_GOAL_CELLS", MAX_GOAL_CELLS))
 
 
+def _impossible_grid(path: Path, grid, cell_size: float, h0: float, err: Exception) -> str:
+    """Say what the file asks for, not which internal parameter it clashes with."""
+    what = (
+        f"{path}: the file's grid of {grid[0]} x {grid[1]} cells of {cell_size * 1e3:g} mm "
+        f"(h0 = {h0 * 1e3:g} mm)"
+    )
+    sweep = SandConfig.__dataclass_fields__["sweep_step"].default
+    if 0 < cell_size < 2 * sweep:
+        return (
+            f"{what} has cells smaller than the simulator's {2 * sweep * 1e3:g} mm minimum "
+            f"(the tool sweeps in {sweep * 1e3:g} mm sub-steps, at most half a cell)"
+        )
+    return f"{what} is not a box the simulator can use ({err})"
+
+
 def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
     data = _open_npz(path)
     missing = [k for k in ("heights", "cell_size", "h0") if k not in data]
@@ -389,7 +404,7 @@ def _read_ours(path: Path, config: SandConfig | None) -> GoalSet:
         try:
             config = SandConfig(grid_shape=tuple(int(g) for g in grid), cell_size=cell_size, h0=h0)
         except Exception as err:  # ConfigError: the file's own grid values are impossible
-            raise GoalFileError(f"{path}: impossible grid in file ({err})") from None
+            raise GoalFileError(_impossible_grid(path, grid, cell_size, h0, err)) from None
     _check_grid(data["cell_size"], config.cell_size, "cell_size", path)
     _check_grid(data["h0"], config.h0, "h0", path)
     heights = _validate_heights(heights[None] if single else heights, config, path, ndim=3)
