@@ -279,3 +279,12 @@ def test_tiny_cell_size_error_says_what_the_file_asks_for(tmp_path):
     result = runner.invoke(app, ["goals", "check", str(path)])
     _fails_in_one_line(result, "grid of 32 x 32 cells of 1 mm")
     assert "sweep_step" not in result.output
+
+
+def test_missing_folders_are_created_and_said(tmp_path):
+    out = tmp_path / "new" / "deeper" / "stroke.png"
+    result = runner.invoke(app, ["demo", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes().startswith(b"\x89PNG")
+    assert f"created folder {tmp_path / 'new'}" in result.output
+    assert f"created folder {tmp_path / 'new' / 'deeper'}" in result.output

@@ -88,3 +88,10 @@ def goal_box_configs(path, goals):
             f"(detail: {err})"
         ) from None
     return sand, env
+
+
+def report_created(folders) -> None:
+    """Tell the user about each folder (from ``sandshape.atomic.created_folders``) now made."""
+    for folder in folders:
+        if folder.is_dir():
+            typer.echo(f"created folder {folder}")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import check_seed, user_errors
+from sandshape.commands import check_seed, report_created, user_errors
 from sandshape.errors import ConfigError
 
 
@@ -26,12 +26,13 @@ def demo(
     """Press the tool into a flat bed, plough a straight line and lift: trench, berm, walls."""
     import numpy as np
 
-    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.sim import SandConfig, SandSim
     from sandshape.viz import new_figure, plot_cross_section, plot_height_map, save_figure
 
     check_seed(seed)
     paths = prepare_outputs([Output("--out", out, kind="figure")])
+    new_folders = created_folders([paths["--out"]])
 
     config = SandConfig()
     box_x, box_y = config.box_size
@@ -101,6 +102,7 @@ def demo(
     figure.tight_layout()
     path = save_figure(figure, paths["--out"], dpi=100)
     typer.echo(f"wrote {path}")
+    report_created(new_folders)
     typer.echo(f"volume drift {drift:.1e}, max slope {slope_deg:.1f} deg")
 
 

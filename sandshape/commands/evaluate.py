@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import goal_box_configs, user_errors
+from sandshape.commands import goal_box_configs, report_created, user_errors
 from sandshape.errors import ConfigError
 
 #: Largest --episodes without --max-episodes: far above any real benchmark (the paper: 100),
@@ -41,7 +41,7 @@ def evaluate(
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
 
-    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
     from sandshape.goals import default_goal_set_path, load_goal_set
@@ -63,6 +63,7 @@ def evaluate(
         ],
         {"--goals": goals_path},
     )
+    new_folders = created_folders([paths.get("--json"), paths.get("--csv")], [paths.get("--plots")])
     goal_set = load_goal_set(goals_path)
     goal_box_configs(goals_path, goal_set)
     result = run_evaluation(names, goal_set, config, progress=progress)
@@ -77,3 +78,4 @@ def evaluate(
         bars = report.plot_metrics(result, paths["--plots"] / "metrics.png")
         report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
         console.print(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)", markup=False)
+    report_created(new_folders)

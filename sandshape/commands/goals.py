@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from sandshape.commands import check_seed, goal_box_configs, user_errors
+from sandshape.commands import check_seed, goal_box_configs, report_created, user_errors
 
 #: Exit code of ``goals check`` for a file that loads but has goals breaking the goal rules
 #: (1 is "cannot be read or used", 2 Typer's usage error).
@@ -53,7 +53,7 @@ def generate(
     preview: Path = typer.Option(None, "--preview", help="Also write a PNG gallery here."),
 ) -> None:
     """Generate a goal set and write it as a byte-reproducible .npz."""
-    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.errors import ConfigError
     from sandshape.goals import generate_goal_set
 
@@ -71,6 +71,7 @@ def generate(
     paths = prepare_outputs(
         [Output("--out", out), Output("--preview", preview, kind="figure")], inputs
     )
+    new_folders = created_folders([paths["--out"], paths.get("--preview")])
     start = time.perf_counter()
     goals = generate_goal_set(
         goal_type.value, count, seed, split.value, meshes=mesh or None, progress=True
@@ -85,6 +86,7 @@ def generate(
         from sandshape.goals.preview import save_gallery
 
         typer.echo(f"preview: {save_gallery(goals, paths['--preview'])}")
+    report_created(new_folders)
 
 
 def _summary_rows(goals) -> list[tuple[str, ...]]:
@@ -116,7 +118,7 @@ def show(
     from rich.markup import escape
     from rich.table import Table
 
-    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.goals import load_goal_set
     from sandshape.goals.preview import save_gallery
 
@@ -135,7 +137,9 @@ def show(
     console.print(table)
     for w in caught:
         typer.echo(f"warning: {w.message}", err=True)
+    new_folders = created_folders([paths["--out"]])
     typer.echo(f"gallery: {save_gallery(goals, paths['--out'])}")
+    report_created(new_folders)
 
 
 @app.command("check")

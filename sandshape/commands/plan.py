@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from sandshape.atomic import write_text_atomic
-from sandshape.commands import goal_box_configs, user_errors
+from sandshape.commands import goal_box_configs, report_created, user_errors
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import GoalSet
 
@@ -64,7 +64,7 @@ def plan(
     from rich.markup import escape
     from rich.table import Table
 
-    from sandshape.atomic import Output, prepare_outputs
+    from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.goals import load_goal
     from sandshape.planners import plan_bcpp
 
@@ -72,6 +72,7 @@ def plan(
     paths = prepare_outputs(
         [Output("--out", out), Output("--plot", plot, kind="figure")], {"GOAL": goal}
     )
+    new_folders = created_folders([paths["--out"], paths.get("--plot")])
     target = load_goal(goal, index=index)
     sand, env = goal_box_configs(goal, GoalSet.from_goals([target]))
     box_x, box_y = sand.box_size
@@ -108,6 +109,7 @@ def plan(
 
         written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
         console.print(f"plan plot written to {written}", markup=False)
+    report_created(new_folders)
 
 
 def _simulate(target, env, origin, plot, console) -> None:
