@@ -2,8 +2,8 @@
 
 NumPy's transcendental functions (``exp``, ``sin``, ...) may differ in the last bit between
 CPUs and builds (SIMD code paths), which moved some generated heights by ~1e-17 m. Generators
-therefore round every depth below the flat bed to a whole multiple of ``HEIGHT_QUANTUM``
-(2**-30 m, about 0.93 nm) and every float parameter to ``PARAM_DIGITS`` significant digits.
+therefore round every depth below the flat bed to the nearest whole multiple of
+``HEIGHT_QUANTUM`` (2**-30 m, about 0.93 nm) and every float parameter to ``PARAM_DIGITS`` significant digits.
 Division and multiplication by a power of two are exact and one IEEE subtraction is correctly
 rounded, so the stored heights are a platform-independent function of the drawn values; only a
 value within 1e-17 m of a rounding boundary (odds about 1e-8 per cell) could still differ.
@@ -26,8 +26,14 @@ PARAM_DIGITS = 12
 
 
 def quantise_heights(heights: np.ndarray, h0: float, quantum: float = HEIGHT_QUANTUM) -> np.ndarray:
-    """Heights [m] whose depth below ``h0`` is a whole multiple of ``quantum`` [m]."""
-    depth = np.round((h0 - np.asarray(heights, dtype=np.float64)) / quantum) * quantum
+    """Heights [m] whose depth below ``h0`` is the nearest whole multiple of ``quantum`` [m].
+
+    Rounding to the nearest (not down) makes it idempotent under noise below ``quantum / 2``;
+    a goal may end up deeper than drawn by at most ``quantum / 2``. Heights above ``h0``
+    (goals only dig) become ``h0``.
+    """
+    depth = np.maximum(h0 - np.asarray(heights, dtype=np.float64), 0.0)
+    depth = np.round(depth / quantum) * quantum
     return h0 - depth
 
 

@@ -18,6 +18,7 @@ from sandshape.goals import (
     goal_seed,
     is_viable,
 )
+from sandshape.goals.quantise import HEIGHT_QUANTUM
 from sandshape.goals.shapes import finish_goal
 from sandshape.sim import SandConfig
 
@@ -62,7 +63,8 @@ def test_rectangle_ranges(sets):
         assert cols in (math.floor(p["width_mm"] / 10), math.ceil(p["width_mm"] / 10))
         assert rows in (math.floor(p["height_mm"] / 10), math.ceil(p["height_mm"] / 10))
         assert goal.mask().sum() == rows * cols  # a full rectangle
-        assert goal.depth <= p["depth_mm"] * 1e-3 + 1e-12  # make_viable only makes it shallower
+        # make_viable only makes it shallower; quantising moves it by at most half a quantum
+        assert goal.depth <= p["depth_mm"] * 1e-3 + HEIGHT_QUANTUM / 2 + 1e-12
 
 
 def test_l_ranges_differ_by_split(sets):
@@ -100,7 +102,7 @@ def test_fresco_ranges(sets):
         assert _within(p["bbox_mm"], 40, 100) and _within(p["thickness_mm"], 5, 30)
         assert p["lift_mm"] == 5.0
         # The imprint is the part thicker than the 5 mm lift.
-        assert goal.depth <= (p["thickness_mm"][1] - 5) * 1e-3 + 1e-12
+        assert goal.depth <= (p["thickness_mm"][1] - 5) * 1e-3 + HEIGHT_QUANTUM / 2 + 1e-12
         rows, cols = _bbox(goal.mask())
         assert rows <= math.ceil(p["bbox_mm"][1] / 10) and cols <= math.ceil(p["bbox_mm"][0] / 10)
     # A rough back: most fragments have more than a couple of depth levels.
