@@ -3,7 +3,8 @@
 NumPy's transcendental functions (``exp``, ``sin``, ...) may differ in the last bit between
 CPUs and builds (SIMD code paths), which moved some generated heights by ~1e-17 m. Generators
 therefore round every depth below the flat bed to the nearest whole multiple of
-``HEIGHT_QUANTUM`` (2**-30 m, about 0.93 nm) and every float parameter to ``PARAM_DIGITS`` significant digits.
+``HEIGHT_QUANTUM`` (2**-30 m, about 0.93 nm) and every float parameter to ``PARAM_DIGITS``
+significant digits.
 Division and multiplication by a power of two are exact and one IEEE subtraction is correctly
 rounded, so the stored heights are a platform-independent function of the drawn values; only a
 value within 1e-17 m of a rounding boundary (odds about 1e-8 per cell) could still differ.
