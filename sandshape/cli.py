@@ -12,6 +12,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help texts are plain text: units such as "[mm]" must not be read as rich markup.
+    rich_markup_mode=None,
 )
 
 
@@ -43,3 +45,17 @@ app.add_typer(goals_app, name="goals")
 from sandshape.commands.demo import demo  # noqa: E402
 
 app.command("demo")(demo)
+
+
+def run() -> None:
+    """Console entry point: ``app()`` with a Ctrl-C during start-up or argument parsing (outside
+    any command's own handling) also ending in one line and exit code 130."""
+    import sys
+
+    from sandshape.commands import EXIT_INTERRUPTED
+
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        sys.exit(EXIT_INTERRUPTED)

@@ -10,6 +10,8 @@ ROOT = pathlib.Path(sandshape.__file__).parent
 # sim <- goals <- env (+ perception, robot) <- planners, rl <- evaluate <- commands, cli
 LAYERS = {
     "errors": 0,
+    "atomic": 0,
+    "__main__": 6,
     "registry": 0,
     "options": 0,
     "gym_registration": 0,

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import threading
 import time
 import zlib
+from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -206,11 +210,64 @@ def run_episodes(
     return MethodResult(spec.label, values, snapshots, elapsed)
 
 
-def _limit_threads() -> None:
+def _init_worker() -> None:
+    # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
+    # workers), so the user sees one line and no traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Worker processes share the cores: one numba thread each avoids oversubscription.
     import numba
 
     numba.set_num_threads(1)
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None:
+    """Run jobs on ``workers`` processes, at most two per worker in flight, results in order.
+
+    A bounded window keeps memory flat however many episodes there are (every submitted job
+    holds a pickled copy of its arguments). On Ctrl-C the workers are killed at once.
+    """
+    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker)
+    pending: deque = deque()
+    todo = iter(jobs)
+
+    def submit_window() -> None:
+        while len(pending) < 2 * workers:
+            job = next(todo, None)
+            if job is None:
+                return
+            spec, part = job
+            future = pool.submit(run_episodes, spec, goals, part, config, env_config)
+            pending.append((spec.label, len(part), future))
+
+    try:
+        # The first submissions start the workers; an ignored SIGINT is inherited through
+        # exec, so a Ctrl-C while they import cannot print a traceback from each of them.
+        with _sigint_ignored():
+            submit_window()
+        while True:
+            submit_window()
+            if not pending:
+                break
+            name, size, future = pending.popleft()
+            collect(name, size, future.result())
+    except BaseException:
+        for process in list(getattr(pool, "_processes", {}).values()):
+            process.kill()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def evaluate(
@@ -261,27 +318,20 @@ def evaluate(
     bar = tqdm(
         total=config.episodes * len(names), unit="episode", disable=not progress, desc="evaluating"
     )
-    if config.workers == 1:
-        for spec, part in jobs:
-            parts[spec.label].append(run_episodes(spec, goals, part, config, env_config))
-            bar.update(len(part))
-    else:
-        workers = min(config.workers, len(jobs), os.cpu_count() or 1)
-        with ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), initializer=_limit_threads
-        ) as pool:
-            futures = [
-                (
-                    spec.label,
-                    len(part),
-                    pool.submit(run_episodes, spec, goals, part, config, env_config),
-                )
-                for spec, part in jobs
-            ]
-            for name, size, future in futures:
-                parts[name].append(future.result())
-                bar.update(size)
-    bar.close()
+
+    def collect(name: str, size: int, result: MethodResult) -> None:
+        parts[name].append(result)
+        bar.update(size)
+
+    try:
+        if config.workers == 1:
+            for spec, part in jobs:
+                collect(spec.label, len(part), run_episodes(spec, goals, part, config, env_config))
+        else:
+            workers = min(config.workers, len(jobs), os.cpu_count() or 1)
+            _run_in_pool(jobs, workers, goals, config, env_config, collect)
+    finally:
+        bar.close()
     results = {name: MethodResult.concatenate(parts[name]) for name in names}
     return Evaluation(
         names,

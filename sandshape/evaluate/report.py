@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sandshape.atomic import atomic_write, real_path, write_text_atomic
 from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
 from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
 
@@ -56,14 +57,16 @@ def _cell(entry: dict) -> str:
 
 def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None = None):
     """A rich table like the paper's Table I."""
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=title)
+    # Escaped: rich would read the units "[mm]", "[steps]" as markup tags and drop them.
+    table = Table(title=escape(title))
     table.add_column("Method")
     for metric in METRIC_NAMES:
-        table.add_column(METRIC_LABELS[metric], justify="right")
+        table.add_column(escape(METRIC_LABELS[metric]), justify="right")
     for row in summary_rows(evaluation, episodes):
-        table.add_row(row["method"].upper(), *(_cell(row[m]) for m in METRIC_NAMES))
+        table.add_row(escape(row["method"].upper()), *(_cell(row[m]) for m in METRIC_NAMES))
     return table
 
 
@@ -102,7 +105,8 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     console.print(
         f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
         "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
-        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s."
+        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s.",
+        markup=False,
     )
 
 
@@ -142,25 +146,21 @@ def _environment(evaluation: Evaluation) -> dict:
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_json(evaluation), indent=1) + "\n")
-    return path
+    """Write ``to_json`` atomically; returns the real path written."""
+    return write_text_atomic(path, json.dumps(to_json(evaluation), indent=1) + "\n")
 
 
 def write_csv(evaluation: Evaluation, path: Path) -> Path:
     """One row per (method, episode)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     families = family_of_episodes(evaluation)
     keys = list(next(iter(evaluation.results.values())).values)
-    with path.open("w", newline="") as handle:
+    with atomic_write(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(["method", *keys, "family"])
         for method, result in evaluation.results.items():
             for i in range(len(result.values["episode"])):
                 writer.writerow([method, *(result.values[k][i].item() for k in keys), families[i]])
-    return path
+    return real_path(path)
 
 
 def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
