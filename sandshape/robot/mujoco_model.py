@@ -1,0 +1,144 @@
+"""MJCF of the UR5e over the sand tray, generated from the same DH parameters as the kinematics.
+
+Each DH link ``i`` is one MuJoCo body whose hinge turns about its local z axis; its child sits at
+``(a_i, 0, d_i)`` turned by ``alpha_i`` about x, so the MuJoCo chain equals the DH chain. Inertia
+approximation: each link's mass (:data:`~sandshape.robot.config.LINK_MASSES`) is a uniform
+capsule along the link (radius 4-6 cm), the tool a solid 2 x 2 x 15 cm aluminium box; every
+joint carries ``RobotConfig.armature`` of reflected rotor inertia and no friction. Joints are
+position-limited, motors torque-limited as the UR5e. Nothing collides: the sand is the height-map
+simulator, not MuJoCo geometry, and the tray is only drawn. Several arms (one per sand box of a
+batch) can share one model; they are independent and coincide in space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sandshape.robot.config import DH_A, DH_ALPHA, DH_D, LINK_MASSES, TOOL_MASS, RobotConfig
+from sandshape.sim.config import SandConfig
+
+LINK_RADII = (0.06, 0.054, 0.04, 0.04, 0.04, 0.035)
+"""Capsule radius of each link [m] (drawing and inertia)."""
+TOOL_SITE = "tool_bottom"
+CAMERA = "depth_camera"
+
+
+def _vec(values) -> str:
+    return " ".join(f"{float(v):.10g}" for v in values)
+
+
+def _arm(prefix: str, robot: RobotConfig) -> str:
+    """Nested bodies of one arm (MJCF fragment)."""
+    limits = robot.limits
+    half_yaw = robot.base_yaw / 2
+    parts = [
+        f'<body name="{prefix}base" pos="{_vec(robot.base_position)}" '
+        f'quat="{_vec([np.cos(half_yaw), 0, 0, np.sin(half_yaw)])}">',
+        '<geom type="cylinder" size="0.075 0.02" pos="0 0 0.02" rgba="0.3 0.3 0.32 1" mass="0"/>',
+    ]
+    for i in range(6):
+        a, d = DH_A[i], DH_D[i]
+        parts.append(f'<body name="{prefix}link{i + 1}">')
+        parts.append(
+            f'<joint name="{prefix}joint{i + 1}" axis="0 0 1" range="{-limits.position[i]:.10g} '
+            f'{limits.position[i]:.10g}" armature="{robot.armature:.10g}"/>'
+        )
+        parts.append(
+            f'<geom type="capsule" fromto="0 0 0 {a:.10g} 0 {d:.10g}" size="{LINK_RADII[i]}" '
+            f'mass="{LINK_MASSES[i]}" rgba="0.55 0.62 0.7 1"/>'
+        )
+        half = DH_ALPHA[i] / 2
+        parts.append(
+            f'<body name="{prefix}frame{i + 1}" pos="{a:.10g} 0 {d:.10g}" '
+            f'quat="{_vec([np.cos(half), np.sin(half), 0, 0])}">'
+        )
+    length = robot.tool_length
+    parts += [
+        f'<geom type="box" size="0.01 0.01 {length / 2:.10g}" pos="0 0 {length / 2:.10g}" '
+        f'mass="{TOOL_MASS}" rgba="0.85 0.55 0.2 1"/>',
+        f'<site name="{prefix}{TOOL_SITE}" pos="0 0 {length:.10g}" size="0.004"/>',
+    ]
+    parts.append("</body>" * 13)
+    return "\n".join(parts)
+
+
+def _tray(sand: SandConfig) -> str:
+    """Sand slab and walls, drawn only."""
+    bx, by = sand.box_size
+    wall, top = 0.005, sand.h0 + 0.03
+    geoms = [
+        f'<geom name="sand" type="box" pos="{bx / 2} {by / 2} {sand.h0 / 2}" '
+        f'size="{bx / 2} {by / 2} {sand.h0 / 2}" rgba="0.86 0.76 0.55 1"/>'
+    ]
+    for x, y, sx, sy in (
+        (bx / 2, -wall, bx / 2 + 2 * wall, wall),
+        (bx / 2, by + wall, bx / 2 + 2 * wall, wall),
+        (-wall, by / 2, wall, by / 2),
+        (bx + wall, by / 2, wall, by / 2),
+    ):
+        geoms.append(
+            f'<geom type="box" pos="{x} {y} {top / 2}" size="{sx} {sy} {top / 2}" '
+            'rgba="0.4 0.3 0.2 1"/>'
+        )
+    return "\n".join(geoms)
+
+
+def _camera(robot: RobotConfig) -> str:
+    position = np.asarray(robot.camera_position)
+    forward = np.asarray(robot.camera_target) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    # MuJoCo cameras look along -z with x right and y up
+    return (
+        f'<camera name="{CAMERA}" pos="{_vec(position)}" xyaxes="{_vec(right)} {_vec(up)}" '
+        f'fovy="{robot.camera_fovy}"/>'
+    )
+
+
+def mjcf(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arms: int = 1) -> str:
+    """MJCF text of ``n_arms`` independent UR5e arms (prefixes ``arm0_``, ...) over the tray.
+
+    Parameters
+    ----------
+    robot : RobotConfig, optional
+        Arm, base placement, camera and physics time step.
+    sand : SandConfig, optional
+        Box size and sand depth of the drawn tray.
+    n_arms : int
+        Number of arms (one per sand box of a batch).
+    """
+    robot = robot or RobotConfig()
+    sand = sand or SandConfig()
+    arms = "\n".join(_arm(f"arm{b}_", robot) for b in range(n_arms))
+    motors = "\n".join(
+        f'<motor joint="arm{b}_joint{i + 1}" ctrllimited="true" '
+        f'ctrlrange="{-robot.limits.torque[i]} {robot.limits.torque[i]}"/>'
+        for b in range(n_arms)
+        for i in range(6)
+    )
+    return f"""<mujoco model="ur5e_sand_tray">
+<compiler angle="radian" inertiafromgeom="true"/>
+<option timestep="{robot.physics_dt}" gravity="0 0 -9.81" integrator="Euler"/>
+<default><geom contype="0" conaffinity="0"/></default>
+<visual><global offwidth="960" offheight="720"/></visual>
+<worldbody>
+<light pos="0.16 0.16 1.5" dir="0 0 -1" directional="true"/>
+<geom name="table" type="plane" pos="0.16 0.0 0" size="0.8 0.8 0.01" rgba="0.8 0.8 0.8 1"/>
+{_tray(sand)}
+{_camera(robot)}
+{arms}
+</worldbody>
+<actuator>
+{motors}
+</actuator>
+</mujoco>
+"""
+
+
+def build_mujoco(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arms: int = 1):
+    """Compiled ``mujoco.MjModel`` of :func:`mjcf`."""
+    import mujoco
+
+    return mujoco.MjModel.from_xml_string(mjcf(robot, sand, n_arms))
