@@ -12,6 +12,7 @@ from sandshape.robot.config import (
     UR5E_LIMITS,
     JointLimits,
     RobotConfig,
+    TrajectoryFileError,
     UnreachableError,
 )
 
@@ -22,5 +23,6 @@ __all__ = [
     "UR5E_LIMITS",
     "JointLimits",
     "RobotConfig",
+    "TrajectoryFileError",
     "UnreachableError",
 ]

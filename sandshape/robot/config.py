@@ -198,3 +198,7 @@ class RobotConfig:
             if isinstance(value, list):
                 values[name] = tuple(value)
         return RobotConfig(**values)
+
+
+class TrajectoryFileError(SandshapeError, ValueError):
+    """A trajectory CSV or its JSON is missing, malformed, or breaks the robot's limits."""

@@ -1,0 +1,97 @@
+"""``sandshape execute``: replay a joint trajectory on the simulated UR5e over the sand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from sandshape.commands import user_errors
+from sandshape.errors import ConfigError
+
+
+@user_errors
+def execute(
+    trajectory: Path = typer.Argument(..., help="Joint trajectory CSV (with its .json beside it)."),
+    dry_run: bool = typer.Option(
+        False, "--dry-run", help="Replay in simulation (MuJoCo arm + sand); required."
+    ),
+    goal: Path = typer.Option(
+        None, "--goal", help="Goal (.npy/.npz) the plan was made for: report the shaping metrics."
+    ),
+    index: int = typer.Option(None, "--index", help="Goal index within a goal set file."),
+    meta: Path = typer.Option(None, "--json", help="Trajectory JSON; default beside the CSV."),
+    out: Path = typer.Option(None, "--out", help="Write the replay report here (JSON)."),
+) -> None:
+    """Replay TRAJECTORY on the simulated UR5e: tracking error, waypoints and sand metrics."""
+    if not dry_run:
+        raise ConfigError(
+            "only --dry-run is supported: sandshape does not drive a real arm (see "
+            "examples/ur_rtde_servoj.py for streaming the CSV to a UR with ur_rtde)"
+        )
+    from rich.console import Console
+    from rich.table import Table
+
+    from sandshape.robot.replay import replay
+    from sandshape.robot.trajectory import read_trajectory
+    from sandshape.sim.config import SandConfig
+
+    traj = read_trajectory(trajectory, meta)
+    target = None
+    sand = SandConfig()
+    if goal is not None:
+        from sandshape.goals import load_goal
+
+        target = load_goal(goal, index=index)
+        sand = SandConfig(
+            grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0
+        )
+    result = replay(traj, sand)
+    tick = 1.0 / traj.robot.control_rate
+    report = {
+        "trajectory": str(trajectory),
+        "duration_s": traj.duration,
+        "samples": len(traj.time),
+        "waypoints": len(traj.waypoints),
+        "tracking_error_mean_mm": float(result.tracking_error.mean() * 1000),
+        "tracking_error_max_mm": float(result.tracking_error.max() * 1000),
+        "waypoint_error_max_mm": float(result.waypoint_error.max() * 1000),
+        "torque_saturated": result.torque_saturated,
+        "joint_limit": result.joint_limit,
+    }
+    if target is not None:
+        from sandshape.evaluate import metrics
+
+        final, mask = result.heights[None], target.mask()[None]
+        ticks = int(metrics.execution_steps(result.in_sand[None])[0])
+        report.update(
+            height_diff_mm=float(metrics.height_diff_mm(target.heights[None], final, mask)[0]),
+            changed_pct=float(metrics.changed_percent(final, mask, sand.h0)[0]),
+            execution_ticks=ticks,
+            execution_s=ticks * tick,
+        )
+    table = Table(title=f"dry run of {trajectory.name} on the simulated UR5e")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    rows = [
+        ("duration", f"{traj.duration:.2f} s ({len(traj.time)} samples)"),
+        ("waypoints", str(len(traj.waypoints))),
+        ("tool tracking error mean / max", f"{report['tracking_error_mean_mm']:.3f} / "
+         f"{report['tracking_error_max_mm']:.3f} mm"),
+        ("worst miss of a waypoint", f"{report['waypoint_error_max_mm']:.3f} mm"),
+        ("torque saturated / joint limit", f"{result.torque_saturated} / {result.joint_limit}"),
+    ]
+    if target is not None:
+        rows += [
+            ("Height Diff", f"{report['height_diff_mm']:.2f} mm"),
+            ("Changed", f"{report['changed_pct']:.1f} %"),
+            ("Execution", f"{report['execution_ticks']} ticks ({report['execution_s']:.2f} s)"),
+        ]
+    for name, value in rows:
+        table.add_row(name, value)
+    Console().print(table)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=1) + "\n")
+        Console().print(f"report written to {out}")
