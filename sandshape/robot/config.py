@@ -106,7 +106,9 @@ class RobotConfig:
     control_rate : float
         Operational-space controller rate [Hz]; at each tick the tool's pose drives the sand.
     ticks_per_step : int
-        Control ticks per environment step (``ticks_per_step / control_rate`` s of motion).
+        Control ticks per environment step (``ticks_per_step / control_rate`` s of motion). The
+        default 12 (0.6 s) lets a 1 cm move settle to within 0.1 mm in one step, so a waypoint
+        follower needs about as many steps with the arm as with the point tool.
     physics_dt : float
         MuJoCo time step [s]; the torque law runs at this rate, its set point moves at
         ``control_rate``.
@@ -136,7 +138,7 @@ class RobotConfig:
     limits: JointLimits = field(default_factory=lambda: UR5E_LIMITS)
     home: tuple[float, ...] = (0.0, -1.4, 2.2, -2.37, -1.571, 0.0)
     control_rate: float = 20.0
-    ticks_per_step: int = 8
+    ticks_per_step: int = 12
     physics_dt: float = 0.005
     kp: float = 150.0
     damping_ratio: float = 1.0

@@ -114,10 +114,13 @@ def subdivide(points: np.ndarray, max_segment: float) -> tuple[np.ndarray, np.nd
     return np.vstack(out), np.asarray(index)
 
 
-def joint_waypoints(points: np.ndarray, kinematics: UR5eKinematics) -> np.ndarray:
+def joint_waypoints(
+    points: np.ndarray, kinematics: UR5eKinematics, labels: np.ndarray | None = None
+) -> np.ndarray:
     """IK of every tool point ``(M, 3)``, each from the previous solution.
 
-    Raises ``UnreachableError`` naming the first point out of reach.
+    Raises ``UnreachableError`` naming the first point out of reach by its label (default its
+    index).
     """
     q = None
     out = np.empty((len(points), 6))
@@ -125,7 +128,8 @@ def joint_waypoints(points: np.ndarray, kinematics: UR5eKinematics) -> np.ndarra
         try:
             q = kinematics.ik(point, seed=q)
         except UnreachableError as err:
-            raise UnreachableError(f"waypoint {k}: {err}") from None
+            label = k if labels is None else int(labels[k])
+            raise UnreachableError(f"waypoint {label}: {err}") from None
         out[k] = q
     return out
 
@@ -190,7 +194,9 @@ def plan_trajectory(
         raise TrajectoryFileError("sample_period and max_segment must be > 0")
     points, original = subdivide(waypoints, max_segment)
     kinematics = UR5eKinematics(robot)
-    qs = joint_waypoints(points, kinematics)
+    # name a failing piece by the plan waypoint its move leads to
+    labels = np.searchsorted(original, np.arange(len(points)))
+    qs = joint_waypoints(points, kinematics, labels)
     segments = _time_segments(qs, robot)
     ends = np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
     n = int(np.ceil(ends[-1] / sample_period - 1e-9)) + 1

@@ -1,0 +1,140 @@
+"""Ruckig joint trajectories through B-CPP plans: limits, waypoints, files, replay, CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from sandshape.cli import app
+from sandshape.goals import generate_goal, save_goal
+from sandshape.planners import plan_bcpp
+from sandshape.robot import TrajectoryFileError, UnreachableError
+from sandshape.robot.kinematics import UR5eKinematics
+from sandshape.robot.replay import replay
+from sandshape.robot.trajectory import (
+    plan_trajectory,
+    read_trajectory,
+    subdivide,
+    write_trajectory,
+)
+from sandshape.sim import SandConfig
+
+REPLAY_WAYPOINT_TOL = 5e-4
+"""The replayed tool passes every waypoint within this [m] (the stated tolerance)."""
+START = np.array([0.16, 0.16, 0.08])
+
+
+@pytest.fixture(scope="module")
+def goal():
+    return generate_goal("rectangle", np.random.default_rng(3))
+
+
+@pytest.fixture(scope="module")
+def traj(goal):
+    plan = plan_bcpp(goal.heights, goal.mask(), START, SandConfig())
+    return plan_trajectory(np.vstack([START[None], plan.waypoints]))
+
+
+def test_every_sample_respects_every_limit(traj):
+    lim = traj.robot.limits
+    assert traj.limit_violations() == []
+    slack = 1 + 1e-9
+    assert (np.abs(traj.position) <= np.asarray(lim.position) * slack).all()
+    assert (np.abs(traj.velocity) <= np.asarray(lim.velocity) * slack).all()
+    assert (np.abs(traj.acceleration) <= np.asarray(lim.acceleration) * slack).all()
+    jerk = np.diff(traj.acceleration, axis=0) / traj.sample_period
+    assert (np.abs(jerk) <= np.asarray(lim.jerk) * slack).all()
+    # the limits are used, not avoided by a needlessly slow profile
+    assert np.abs(jerk).max() > 0.99 * max(lim.jerk)
+
+
+def test_samples_are_consistent_and_pass_every_waypoint_at_rest(traj):
+    assert np.allclose(np.diff(traj.time), traj.sample_period)
+    # velocity is the derivative of position (trapezoid rule on the 500 Hz samples)
+    integrated = traj.position[0] + np.concatenate(
+        [np.zeros((1, 6)), np.cumsum((traj.velocity[1:] + traj.velocity[:-1]) / 2, axis=0)]
+    ) * traj.sample_period
+    assert np.abs(integrated - traj.position).max() < 1e-4
+    kin = UR5eKinematics(traj.robot)
+    at = np.rint(traj.waypoint_times / traj.sample_period).astype(int)
+    for k, sample in enumerate(at):
+        assert np.linalg.norm(kin.tool_position(traj.position[sample]) - traj.waypoints[k]) < 1e-5
+        assert np.abs(traj.velocity[sample]).max() < 1e-3
+    assert np.all(np.diff(traj.waypoint_times) > 0)
+
+
+def test_subdivide_keeps_the_points_and_bounds_the_pieces():
+    points = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.05, 0.01, 0.0]])
+    out, index = subdivide(points, 0.02)
+    assert np.allclose(out[index], points)
+    assert np.linalg.norm(np.diff(out, axis=0), axis=1).max() <= 0.02 + 1e-12
+    assert len(out) == 5
+
+
+def test_files_round_trip(traj, tmp_path):
+    meta_path = write_trajectory(traj, tmp_path / "traj.csv")
+    meta = json.loads(meta_path.read_text())
+    assert meta["duration_s"] == pytest.approx(traj.duration)
+    assert len(meta["tool_waypoints_m"]) == len(traj.waypoints)
+    assert meta["limits"]["velocity"] == list(traj.robot.limits.velocity)
+    back = read_trajectory(tmp_path / "traj.csv")
+    assert np.abs(back.position - traj.position).max() < 1e-9
+    assert np.allclose(back.waypoints, traj.waypoints)
+
+
+def test_malformed_or_limit_breaking_files_are_one_clear_error(traj, tmp_path):
+    path = tmp_path / "traj.csv"
+    write_trajectory(traj, path)
+    lines = path.read_text().splitlines()
+    fast = lines[1].split(",")
+    fast[7] = "9.0"  # qd1 above pi rad/s
+    (tmp_path / "fast.csv").write_text("\n".join([lines[0], ",".join(fast), *lines[2:]]) + "\n")
+    (tmp_path / "fast.json").write_text((tmp_path / "traj.json").read_text())
+    with pytest.raises(TrajectoryFileError, match="velocity"):
+        read_trajectory(tmp_path / "fast.csv")
+    (tmp_path / "bad.csv").write_text("t,q1\n0,1\n")
+    (tmp_path / "bad.json").write_text((tmp_path / "traj.json").read_text())
+    with pytest.raises(TrajectoryFileError, match="columns"):
+        read_trajectory(tmp_path / "bad.csv")
+    with pytest.raises(TrajectoryFileError, match="no such file"):
+        read_trajectory(tmp_path / "missing.csv")
+
+
+def test_unreachable_waypoint_is_one_clear_error():
+    with pytest.raises(UnreachableError, match="waypoint 1: tool position"):
+        plan_trajectory(np.array([[0.16, 0.16, 0.08], [0.16, 1.5, 0.08]]))
+
+
+def test_replay_passes_every_waypoint_and_shapes_the_sand(traj, goal):
+    result = replay(traj, SandConfig())
+    assert result.waypoint_error.max() < REPLAY_WAYPOINT_TOL
+    assert result.tracking_error.max() < 1e-3
+    assert not result.torque_saturated and not result.joint_limit
+    # the tool dug: sand left the goal area and the volume is conserved
+    assert result.heights[goal.mask()].mean() < 0.06 - 0.003
+    assert result.heights.sum() == pytest.approx(0.06 * result.heights.size, rel=1e-9)
+    assert result.in_sand.any() and not result.in_sand[-1]
+
+
+def test_execute_dry_run_reports_tracking_and_metrics(traj, goal, tmp_path):
+    write_trajectory(traj, tmp_path / "traj.csv")
+    save_goal(goal, tmp_path / "goal.npy")
+    runner = CliRunner()
+    out = tmp_path / "report.json"
+    result = runner.invoke(
+        app,
+        ["execute", str(tmp_path / "traj.csv"), "--dry-run", "--goal", str(tmp_path / "goal.npy"),
+         "--out", str(out)],
+    )
+    assert result.exit_code == 0, result.output
+    report = json.loads(out.read_text())
+    assert report["waypoint_error_max_mm"] < REPLAY_WAYPOINT_TOL * 1000
+    assert 0 < report["height_diff_mm"] < 10 and report["changed_pct"] > 50
+    assert report["execution_ticks"] > 0
+    refused = runner.invoke(app, ["execute", str(tmp_path / "traj.csv")])
+    assert refused.exit_code == 1 and "--dry-run" in refused.output
+    missing = runner.invoke(app, ["execute", str(tmp_path / "none.csv"), "--dry-run"])
+    assert missing.exit_code == 1 and "Traceback" not in missing.output
