@@ -1,0 +1,139 @@
+"""The UR5e embodiment: the seam's contract, tracking, flags, determinism, B-CPP end to end."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from sandshape.env.config import EnvConfig
+from sandshape.env.episodes import paired_episode, placed_goal
+from sandshape.errors import ConfigError
+from sandshape.evaluate import metrics
+from sandshape.goals import goal_mask
+from sandshape.planners import plan_bcpp
+from sandshape.robot import RobotConfig
+from sandshape.robot.embodiment import UR5eEmbodiment
+from sandshape.robot.rollout import PointTool, follow_plans
+from sandshape.sim import SandSim
+
+ENV = EnvConfig()
+
+
+def with_robot(robot: RobotConfig) -> SimpleNamespace:
+    """An environment config carrying ``robot_config`` (the field the env will grow)."""
+    return SimpleNamespace(
+        sand=ENV.sand,
+        workspace_low=ENV.workspace_low,
+        workspace_high=ENV.workspace_high,
+        robot_config=robot,
+    )
+
+
+def started(batch: int, start=(0.16, 0.16, 0.10)):
+    arm = UR5eEmbodiment(ENV, batch)
+    sim = SandSim(ENV.sand, batch_size=batch)
+    actual = arm.reset(sim, np.tile(start, (batch, 1)), np.arange(batch))
+    return arm, sim, actual
+
+
+def test_reset_places_the_tool_exactly_and_in_the_sand_sim():
+    arm, sim, actual = started(3)
+    assert np.abs(actual - [0.16, 0.16, 0.10]).max() < 1e-9
+    assert np.abs(sim.tool_pos - actual).max() < 1e-12
+    assert arm.arm.tilt().max() < 1e-6
+
+
+def test_arm_holds_still_against_gravity():
+    arm, sim, actual = started(2)
+    moved = arm.move(sim, actual)
+    assert np.abs(moved - actual).max() < 1e-6
+
+
+def test_move_tracks_a_one_centimetre_command_within_a_tenth_of_a_millimetre():
+    arm, sim, actual = started(2)
+    target = actual + [[0.01, 0.0, 0.0], [0.0, -0.01, -0.005]]
+    moved = arm.move(sim, target)
+    info = arm.info()
+    assert info["tracking_error_m"].max() < 1e-4
+    assert np.allclose(info["tracking_error_m"], np.linalg.norm(target - moved, axis=1))
+    assert not info["unreachable"].any() and not info["torque_saturated"].any()
+    assert info["tilt_rad"].max() < 1e-3
+    # the sand sim saw the arm's actual tool
+    assert np.abs(sim.tool_pos - moved).max() < 1e-12
+
+
+def test_tracking_lags_a_large_command_as_a_critically_damped_20hz_osc():
+    robot = RobotConfig(ticks_per_step=1)
+    arm = UR5eEmbodiment(with_robot(robot), 1)
+    sim = SandSim(ENV.sand, batch_size=1)
+    start = arm.reset(sim, np.array([[0.16, 0.16, 0.10]]), np.array([0]))
+    moved = arm.move(sim, start + [0.04, 0.0, 0.0])
+    # one 50 ms tick of x'' = -kp x - kd x' from rest: (1 + w t) exp(-w t) of the step remains
+    wt = np.sqrt(robot.kp) / robot.control_rate
+    remaining = (1 + wt) * np.exp(-wt)
+    assert np.linalg.norm(start + [0.04, 0, 0] - moved) == pytest.approx(0.04 * remaining, rel=0.05)
+
+
+def test_far_command_is_flagged_not_raised_nor_clipped():
+    arm, sim, actual = started(2)
+    target = actual.copy()
+    target[1] = [0.16, 1.5, 0.10]
+    moved = arm.move(sim, target)
+    info = arm.info()
+    assert info["unreachable"].tolist() == [False, True]
+    assert info["tracking_error_m"][1] > 0.1
+    assert moved[1, 1] > actual[1, 1] + 0.02  # it did drive towards the command
+    assert np.isfinite(moved).all()
+
+
+def test_bad_target_shape_and_unreachable_workspace_are_config_errors():
+    arm, sim, _ = started(2)
+    with pytest.raises(ConfigError):
+        arm.move(sim, np.zeros((3, 3)))
+    with pytest.raises(ConfigError, match="workspace"):
+        UR5eEmbodiment(with_robot(RobotConfig(base_position=(0.16, -0.9, 0.0))), 1)
+
+
+def test_boxes_are_independent_and_runs_deterministic():
+    commands = [np.array([0.17, 0.15, 0.07]), np.array([0.18, 0.15, 0.05])]
+    runs = []
+    for batch in (1, 3, 3):
+        arm, sim, _ = started(batch)
+        for command in commands:
+            target = np.tile([0.16, 0.16, 0.10], (batch, 1))
+            target[0] = command
+            moved = arm.move(sim, target)
+        runs.append((moved[0], sim.heights[0].copy()))
+    assert np.array_equal(runs[1][0], runs[2][0]) and np.array_equal(runs[1][1], runs[2][1])
+    assert np.abs(runs[0][0] - runs[1][0]).max() < 1e-12
+    assert np.abs(runs[0][1] - runs[1][1]).max() < 1e-12
+
+
+@pytest.fixture(scope="module")
+def bcpp_episodes(small_goals):
+    specs = [paired_episode(0, k, len(small_goals), ENV) for k in range(4)]
+    placed = np.stack([placed_goal(small_goals, spec, ENV) for spec in specs])
+    masks = goal_mask(placed, ENV.sand.h0)
+    starts = np.stack([spec.ee_start for spec in specs])
+    plans = [plan_bcpp(placed[b], masks[b], starts[b], ENV.sand).waypoints for b in range(4)]
+    return placed, masks, starts, plans
+
+
+def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_episodes):
+    placed, masks, starts, plans = bcpp_episodes
+    point = follow_plans(PointTool(ENV, 4), ENV, plans, starts)
+    arm = follow_plans(UR5eEmbodiment(ENV, 4), ENV, plans, starts)
+    assert np.array_equal(point.steps, point.expected_steps)
+    # the arm finishes every plan, lagging a little behind the point tool
+    assert (arm.steps >= arm.expected_steps).all() and (arm.steps < 2 * arm.expected_steps).all()
+    h0 = ENV.sand.h0
+    volume = h0 * placed[0].size
+    assert np.allclose(arm.final.sum(axis=(1, 2)), volume, rtol=1e-9)
+    diff_point = metrics.height_diff_mm(placed, point.final, masks)
+    diff_arm = metrics.height_diff_mm(placed, arm.final, masks)
+    assert np.abs(diff_arm - diff_point).max() < 0.5
+    assert metrics.changed_percent(arm.final, masks, h0).min() > 50
+    errors = arm.tracking_error[arm.tracking_error > 0]
+    assert 0 < errors.mean() < 1e-3
