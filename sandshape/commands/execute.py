@@ -44,9 +44,7 @@ def execute(
         from sandshape.goals import load_goal
 
         target = load_goal(goal, index=index)
-        sand = SandConfig(
-            grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0
-        )
+        sand = SandConfig(grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0)
     result = replay(traj, sand)
     tick = 1.0 / traj.robot.control_rate
     report = {
@@ -77,8 +75,10 @@ def execute(
     rows = [
         ("duration", f"{traj.duration:.2f} s ({len(traj.time)} samples)"),
         ("waypoints", str(len(traj.waypoints))),
-        ("tool tracking error mean / max", f"{report['tracking_error_mean_mm']:.3f} / "
-         f"{report['tracking_error_max_mm']:.3f} mm"),
+        (
+            "tool tracking error mean / max",
+            f"{report['tracking_error_mean_mm']:.3f} / {report['tracking_error_max_mm']:.3f} mm",
+        ),
         ("worst miss of a waypoint", f"{report['waypoint_error_max_mm']:.3f} mm"),
         ("torque saturated / joint limit", f"{result.torque_saturated} / {result.joint_limit}"),
     ]

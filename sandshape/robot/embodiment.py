@@ -94,8 +94,8 @@ class UR5eEmbodiment:
         self.target[index] = actual
         # restarted tools are placed without sweeping; the others get their own position again
         sim.step(self.arm.tool_position)
-        for key, value in self._info.items():
-            value[index] = False if value.dtype == bool else 0.0
+        for value in self._info.values():
+            value[index] = 0
         return actual
 
     def move(self, sim: SandSim, target: np.ndarray) -> np.ndarray:

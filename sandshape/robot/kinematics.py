@@ -114,14 +114,12 @@ class UR5eKinematics:
         return self.tool_pose(q).translation.copy()
 
     def joint_origins(self, q: np.ndarray) -> np.ndarray:
-        """Positions (8, 3) [m] of the base, the DH frames 1-6 and the tool bottom (for plots)."""
-        pose = self.tool_pose(q)
-        origins = [self.model.jointPlacements[1].translation]
-        origins += [self.data.oMi[j].translation for j in range(1, 7)]
-        origins.append(pose.translation)
+        """Positions (8, 3) [m] of the DH frames 0-6 (base ... flange) and the tool bottom."""
+        tool = self.tool_pose(q).translation
         flange = self.data.oMf[self.model.getFrameId("flange")].translation
-        origins[-2] = flange
-        return np.array([np.asarray(o) for o in origins])
+        # joint j's frame has the origin of DH frame j-1
+        origins = [self.data.oMi[j].translation for j in range(1, 7)]
+        return np.array([*origins, flange, tool])
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Tool Jacobian (6, 6): linear velocity of the tool bottom and angular velocity, both in
@@ -145,9 +143,7 @@ class UR5eKinematics:
         error = np.inf
         for _ in range(cfg.ik_max_iter):
             pose = self.tool_pose(q)
-            err = np.concatenate(
-                [target - pose.translation, pin.log3(TOOL_DOWN @ pose.rotation.T)]
-            )
+            err = np.concatenate([target - pose.translation, pin.log3(TOOL_DOWN @ pose.rotation.T)])
             error = float(np.linalg.norm(err))
             if error < cfg.ik_tol:
                 break

@@ -62,14 +62,22 @@ def _arm(prefix: str, robot: RobotConfig) -> str:
     return "\n".join(parts)
 
 
-def _tray(sand: SandConfig) -> str:
-    """Sand slab and walls, drawn only."""
+HFIELD_TOP = 0.1
+"""Height [m] of a height-field value of 1 when the sand is drawn as a height field."""
+
+
+def _tray(sand: SandConfig, heightfield: bool) -> str:
+    """Sand (a slab, or a height field to fill with the sand heights) and walls, drawn only."""
     bx, by = sand.box_size
     wall, top = 0.005, sand.h0 + 0.03
-    geoms = [
-        f'<geom name="sand" type="box" pos="{bx / 2} {by / 2} {sand.h0 / 2}" '
+    sand_geom = (
+        f'<geom name="sand" type="hfield" hfield="sand" pos="{bx / 2} {by / 2} 0" '
+        'rgba="0.86 0.76 0.55 1"/>'
+        if heightfield
+        else f'<geom name="sand" type="box" pos="{bx / 2} {by / 2} {sand.h0 / 2}" '
         f'size="{bx / 2} {by / 2} {sand.h0 / 2}" rgba="0.86 0.76 0.55 1"/>'
-    ]
+    )
+    geoms = [sand_geom]
     for x, y, sx, sy in (
         (bx / 2, -wall, bx / 2 + 2 * wall, wall),
         (bx / 2, by + wall, bx / 2 + 2 * wall, wall),
@@ -97,7 +105,12 @@ def _camera(robot: RobotConfig) -> str:
     )
 
 
-def mjcf(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arms: int = 1) -> str:
+def mjcf(
+    robot: RobotConfig | None = None,
+    sand: SandConfig | None = None,
+    n_arms: int = 1,
+    heightfield: bool = False,
+) -> str:
     """MJCF text of ``n_arms`` independent UR5e arms (prefixes ``arm0_``, ...) over the tray.
 
     Parameters
@@ -108,6 +121,9 @@ def mjcf(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arm
         Box size and sand depth of the drawn tray.
     n_arms : int
         Number of arms (one per sand box of a batch).
+    heightfield : bool
+        Draw the sand as a height field ``sand`` (one sample per cell, filled in by the caller:
+        ``model.hfield_data = heights / HFIELD_TOP``) instead of a flat slab.
     """
     robot = robot or RobotConfig()
     sand = sand or SandConfig()
@@ -118,15 +134,24 @@ def mjcf(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arm
         for b in range(n_arms)
         for i in range(6)
     )
+    rows, cols = sand.grid_shape
+    bx, by = sand.box_size
+    assets = (
+        f'<asset><hfield name="sand" nrow="{rows}" ncol="{cols}" '
+        f'size="{bx / 2} {by / 2} {HFIELD_TOP} 0.001"/></asset>'
+        if heightfield
+        else ""
+    )
     return f"""<mujoco model="ur5e_sand_tray">
 <compiler angle="radian" inertiafromgeom="true"/>
+{assets}
 <option timestep="{robot.physics_dt}" gravity="0 0 -9.81" integrator="Euler"/>
 <default><geom contype="0" conaffinity="0"/></default>
 <visual><global offwidth="960" offheight="720"/></visual>
 <worldbody>
 <light pos="0.16 0.16 1.5" dir="0 0 -1" directional="true"/>
 <geom name="table" type="plane" pos="0.16 0.0 0" size="0.8 0.8 0.01" rgba="0.8 0.8 0.8 1"/>
-{_tray(sand)}
+{_tray(sand, heightfield)}
 {_camera(robot)}
 {arms}
 </worldbody>

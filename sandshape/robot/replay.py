@@ -69,8 +69,9 @@ def replay(
     tool[0] = arm.tool_position[0]
     in_sand = []
     for k in range(1, n):
-        arm.track_joints(traj.position[k : k + 1], traj.velocity[k : k + 1],
-                         traj.acceleration[k : k + 1])
+        arm.track_joints(
+            traj.position[k : k + 1], traj.velocity[k : k + 1], traj.acceleration[k : k + 1]
+        )
         tool[k] = arm.tool_position[0]
         if k % robot.substeps == 0 or k == n - 1:
             sim.step(tool[k : k + 1])

@@ -280,8 +280,15 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
     if not np.allclose(np.diff(table[:, 0]), period, rtol=0, atol=1e-6):
         raise TrajectoryFileError(f"{path}: samples must be {period} s apart")
     traj = JointTrajectory(
-        table[:, 0], table[:, 1:7], table[:, 7:13], table[:, 13:19],
-        waypoints, times, joints, robot, period,
+        table[:, 0],
+        table[:, 1:7],
+        table[:, 7:13],
+        table[:, 13:19],
+        waypoints,
+        times,
+        joints,
+        robot,
+        period,
     )
     broken = traj.limit_violations(FILE_LIMIT_TOL)
     if broken:

@@ -54,9 +54,13 @@ def test_every_sample_respects_every_limit(traj):
 def test_samples_are_consistent_and_pass_every_waypoint_at_rest(traj):
     assert np.allclose(np.diff(traj.time), traj.sample_period)
     # velocity is the derivative of position (trapezoid rule on the 500 Hz samples)
-    integrated = traj.position[0] + np.concatenate(
-        [np.zeros((1, 6)), np.cumsum((traj.velocity[1:] + traj.velocity[:-1]) / 2, axis=0)]
-    ) * traj.sample_period
+    integrated = (
+        traj.position[0]
+        + np.concatenate(
+            [np.zeros((1, 6)), np.cumsum((traj.velocity[1:] + traj.velocity[:-1]) / 2, axis=0)]
+        )
+        * traj.sample_period
+    )
     assert np.abs(integrated - traj.position).max() < 1e-4
     kin = UR5eKinematics(traj.robot)
     at = np.rint(traj.waypoint_times / traj.sample_period).astype(int)
@@ -126,8 +130,15 @@ def test_execute_dry_run_reports_tracking_and_metrics(traj, goal, tmp_path):
     out = tmp_path / "report.json"
     result = runner.invoke(
         app,
-        ["execute", str(tmp_path / "traj.csv"), "--dry-run", "--goal", str(tmp_path / "goal.npy"),
-         "--out", str(out)],
+        [
+            "execute",
+            str(tmp_path / "traj.csv"),
+            "--dry-run",
+            "--goal",
+            str(tmp_path / "goal.npy"),
+            "--out",
+            str(out),
+        ],
     )
     assert result.exit_code == 0, result.output
     report = json.loads(out.read_text())
