@@ -1,8 +1,10 @@
 """Drive sand boxes through waypoint plans with any embodiment (the arm or the point tool).
 
-Until the environment takes an embodiment, this is how the arm runs B-CPP plans end to end: the
-same waypoint follower as the environment's B-CPP strategy, commanded positions clipped to the
-workspace exactly as the environment does, each step moved by the embodiment.
+Until the environment takes an embodiment, this is how the arm runs B-CPP plans end to end. The
+rule is the environment's waypoint follower: every step commands the next waypoint, at most
+``max_delta`` per axis away from the tool's actual position and clipped to the workspace, and a
+waypoint counts as reached within ``REACHED_TOL`` per axis. (The follower itself lives a layer
+above, in ``sandshape.planners``, so it is restated here rather than imported.)
 """
 
 from __future__ import annotations
@@ -13,9 +15,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.env.observations import normalise_position
-from sandshape.planners.follower import WaypointFollower, steps_to_follow
+from sandshape.env.observations import denormalise_position, normalise_position
 from sandshape.sim import SandSim
+
+REACHED_TOL = 1e-4
+"""A waypoint closer than this [m] per axis counts as reached (as the environment's follower)."""
+
+
+def steps_to_follow(waypoints: np.ndarray, start: np.ndarray, max_delta: float) -> int:
+    """Steps the point tool needs from ``start`` through ``waypoints`` ``(K, 3)`` [m]."""
+    path = np.vstack([start[None], waypoints])
+    return int(np.ceil(np.abs(np.diff(path, axis=0)).max(axis=1) / max_delta - 1e-9).sum())
 
 
 class PointTool:
@@ -99,7 +109,12 @@ def follow_plans(
     sim = SandSim(env_config.sand, batch_size=n)
     low, high = np.asarray(env_config.workspace_low), np.asarray(env_config.workspace_high)
     position = embodiment.reset(sim, np.clip(starts, low, high), np.arange(n))
-    follower = WaypointFollower(plans, env_config)
+    counts = np.array([len(p) for p in plans])
+    padded = np.zeros((n, max(int(counts.max(initial=0)), 1), 3))
+    for b, plan in enumerate(plans):
+        padded[b, : len(plan)] = plan
+    following = np.zeros(n, dtype=np.int64)
+    rows = np.arange(n)
     expected = np.array(
         [steps_to_follow(p, s, env_config.max_delta) for p, s in zip(plans, starts, strict=True)]
     )
@@ -107,21 +122,30 @@ def follow_plans(
     longest = int(cap.max(initial=0))
     in_sand = np.zeros((n, longest), dtype=bool)
     error = np.zeros((n, longest))
-    steps = cap.copy()
+    steps = np.zeros(n, dtype=np.int64)
     final = sim.heights.copy()
     running = np.ones(n, dtype=bool)
+    delta = env_config.max_delta
     for t in range(longest):
-        action = follower.act({"ee_pos": normalise_position(position, env_config)})
-        running &= ~follower.done & (t < cap)
-        newly_done = (steps == cap) & ~running & (t < cap)
-        steps[newly_done] = t
-        final[newly_done] = sim.heights[newly_done]
+        # the follower sees the position through the (float32) observation, as in the env
+        observed = normalise_position(position, env_config).astype(np.float32)
+        seen = denormalise_position(observed, env_config)
+        waypoint = padded[rows, np.minimum(following, counts - 1)]
+        following += (np.abs(waypoint - seen) < REACHED_TOL).all(axis=1) & (following < counts)
+        done = following >= counts
+        waypoint = padded[rows, np.minimum(following, counts - 1)]
+        step = np.clip((waypoint - seen) / delta, -1.0, 1.0) * delta
+        stopped = running & (done | (t >= cap))
+        running &= ~stopped
+        steps[stopped] = t
+        final[stopped] = sim.heights[stopped]
         if not running.any():
             break
-        action[~running] = 0.0
-        target = np.clip(position + action * env_config.max_delta, low, high)
+        step[~running] = 0.0
+        target = np.clip(position + step, low, high)
         position = embodiment.move(sim, target)
         in_sand[:, t] = sim.immersed() & running
         error[:, t] = embodiment.info()["tracking_error_m"]
     final[running] = sim.heights[running]
+    steps[running] = longest
     return PlanRollout(final, in_sand, steps, expected, error, time.perf_counter() - started)

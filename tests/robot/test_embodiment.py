@@ -137,3 +137,16 @@ def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_episodes):
     assert metrics.changed_percent(arm.final, masks, h0).min() > 50
     errors = arm.tracking_error[arm.tracking_error > 0]
     assert 0 < errors.mean() < 1e-3
+
+
+def test_point_tool_rollout_equals_the_harness_bcpp_rollout(bcpp_episodes):
+    from sandshape.evaluate.harness import rollout
+    from sandshape.planners import BcppStrategy
+    from sandshape.planners.base import EpisodeBatch
+
+    placed, masks, starts, plans = bcpp_episodes
+    rngs = tuple(np.random.default_rng(k) for k in range(4))
+    harness = rollout(BcppStrategy(), EpisodeBatch(placed, masks, starts, ENV, rngs))
+    point = follow_plans(PointTool(ENV, 4), ENV, plans, starts)
+    assert np.array_equal(point.steps, harness.horizon)
+    assert np.array_equal(point.final, harness.final)
