@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 
 import numpy as np
 
@@ -54,6 +55,20 @@ def run(make, env, goals, episodes: np.ndarray, batch: int) -> dict[str, float]:
     }
 
 
+def tick_cost(batch: int, ticks: int = 40) -> float:
+    """Seconds of one 20 Hz control tick (MuJoCo physics + controller) for ``batch`` arms."""
+    from sandshape.robot.arm import ArmBatch
+    from sandshape.robot.config import RobotConfig
+    from sandshape.sim import SandConfig
+
+    arm = ArmBatch(RobotConfig(), SandConfig(), batch)
+    start = arm.place(np.arange(batch), np.tile([0.16, 0.16, 0.10], (batch, 1)))
+    began = time.perf_counter()
+    for k in range(ticks):
+        arm.track_pose(start + [0.01 * (k % 2), 0.0, 0.0])
+    return (time.perf_counter() - began) / ticks
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=100)
@@ -75,6 +90,11 @@ def main() -> None:
             f"{r['steps_per_s']:7.1f} env-steps/s, Height Diff {r['height_diff_mm']:.2f} mm, "
             f"tracking error {r['tracking_mm']:.3f} mm"
         )
+    one, many = tick_cost(1), tick_cost(args.batch_size)
+    print(
+        f"one control tick (10 physics steps + controller): B=1 {one * 1000:.2f} ms, "
+        f"B={args.batch_size} {many * 1000:.2f} ms ({many / args.batch_size * 1e6:.0f} us per arm)"
+    )
     print(
         f"arm_s={arm['wall_s']:.2f} arm_steps_per_s={arm['steps_per_s']:.1f} "
         f"point_steps_per_s={point['steps_per_s']:.1f} "

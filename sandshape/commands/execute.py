@@ -23,6 +23,9 @@ def execute(
     index: int = typer.Option(None, "--index", help="Goal index within a goal set file."),
     meta: Path = typer.Option(None, "--json", help="Trajectory JSON; default beside the CSV."),
     out: Path = typer.Option(None, "--out", help="Write the replay report here (JSON)."),
+    plot: Path = typer.Option(
+        None, "--plot", help="PNG of the sand after the replay (and the goal and difference)."
+    ),
 ) -> None:
     """Replay TRAJECTORY on the simulated UR5e: tracking error, waypoints and sand metrics."""
     if not dry_run:
@@ -91,6 +94,15 @@ def execute(
     for name, value in rows:
         table.add_row(name, value)
     Console().print(table)
+    if plot is not None:
+        from sandshape.viz import plot_height_maps
+
+        maps, titles = [result.heights], ["after the dry run"]
+        if target is not None:
+            maps += [target.heights, result.heights - target.heights]
+            titles += ["goal", "after − goal"]
+        plot_height_maps(maps, titles, plot, config=sand)
+        Console().print(f"height maps written to {plot}")
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(report, indent=1) + "\n")

@@ -138,6 +138,8 @@ def test_execute_dry_run_reports_tracking_and_metrics(traj, goal, tmp_path):
             str(tmp_path / "goal.npy"),
             "--out",
             str(out),
+            "--plot",
+            str(tmp_path / "replay.png"),
         ],
     )
     assert result.exit_code == 0, result.output
@@ -145,6 +147,7 @@ def test_execute_dry_run_reports_tracking_and_metrics(traj, goal, tmp_path):
     assert report["waypoint_error_max_mm"] < REPLAY_WAYPOINT_TOL * 1000
     assert 0 < report["height_diff_mm"] < 10 and report["changed_pct"] > 50
     assert report["execution_ticks"] > 0
+    assert (tmp_path / "replay.png").stat().st_size > 10_000
     refused = runner.invoke(app, ["execute", str(tmp_path / "traj.csv")])
     assert refused.exit_code == 1 and "--dry-run" in refused.output
     missing = runner.invoke(app, ["execute", str(tmp_path / "none.csv"), "--dry-run"])
