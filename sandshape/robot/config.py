@@ -102,7 +102,8 @@ class RobotConfig:
     limits : JointLimits
         Joint limits.
     home : tuple of float
-        Joint angles [rad] the IK starts from: elbow up, tool down over the box.
+        Joint angles [rad] the arms start at and the IK starts from: elbow up, the tool
+        vertical 19 cm above the sand over the box (so a fresh arm never touches the sand).
     control_rate : float
         Operational-space controller rate [Hz]; at each tick the tool's pose drives the sand.
     ticks_per_step : int
@@ -136,7 +137,7 @@ class RobotConfig:
     base_yaw: float = -math.pi / 2
     tool_length: float = 0.15
     limits: JointLimits = field(default_factory=lambda: UR5E_LIMITS)
-    home: tuple[float, ...] = (0.0, -1.4, 2.2, -2.37, -1.571, 0.0)
+    home: tuple[float, ...] = (-0.34, -1.83, 2.02, -1.76, -1.571, -0.34)
     control_rate: float = 20.0
     ticks_per_step: int = 12
     physics_dt: float = 0.005

@@ -150,3 +150,16 @@ def test_point_tool_rollout_equals_the_harness_bcpp_rollout(bcpp_episodes):
     point = follow_plans(PointTool(ENV, 4), ENV, plans, starts)
     assert np.array_equal(point.steps, harness.horizon)
     assert np.array_equal(point.final, harness.final)
+
+
+def test_partial_reset_leaves_the_other_boxes_alone():
+    arm = UR5eEmbodiment(ENV, 2)
+    sim = SandSim(ENV.sand, batch_size=2)
+    arm.reset(sim, np.array([[0.16, 0.16, 0.05]]), np.array([0]))  # pressed into the sand
+    assert sim.heights[0].min() < ENV.sand.h0 - 0.005
+    assert np.all(sim.heights[1] == ENV.sand.h0)  # the fresh arm hangs above the sand
+    arm.reset(sim, np.array([[0.10, 0.10, 0.10]]), np.array([1]))
+    before = sim.heights[0].copy()
+    arm.reset(sim, np.array([[0.20, 0.20, 0.10]]), np.array([1]))
+    assert np.array_equal(sim.heights[0], before)
+    assert np.abs(sim.tool_pos[0] - [0.16, 0.16, 0.05]).max() < 1e-9
