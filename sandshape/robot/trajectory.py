@@ -294,3 +294,18 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
     if broken:
         raise TrajectoryFileError(f"{path}: samples exceed the {', '.join(broken)} limit")
     return traj
+
+
+def export_plan(
+    start: np.ndarray,
+    waypoints: np.ndarray,
+    path: str | Path,
+    robot: RobotConfig | None = None,
+) -> tuple[JointTrajectory, Path]:
+    """Time a plan for the UR5e and write it: ``plan_trajectory`` from ``start`` (3,) through
+    ``waypoints`` (K, 3) [m, box frame], then ``write_trajectory`` to ``path`` (CSV) and its
+    JSON. Returns the trajectory and the JSON path; raises ``UnreachableError`` for a waypoint
+    out of reach."""
+    points = np.vstack([np.asarray(start, dtype=np.float64)[None], np.asarray(waypoints)])
+    traj = plan_trajectory(points.reshape(-1, 3), robot)
+    return traj, write_trajectory(traj, path)

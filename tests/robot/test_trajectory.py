@@ -15,6 +15,7 @@ from sandshape.robot import TrajectoryFileError, UnreachableError
 from sandshape.robot.kinematics import UR5eKinematics
 from sandshape.robot.replay import replay
 from sandshape.robot.trajectory import (
+    export_plan,
     plan_trajectory,
     read_trajectory,
     subdivide,
@@ -123,8 +124,10 @@ def test_replay_passes_every_waypoint_and_shapes_the_sand(traj, goal):
     assert result.in_sand.any() and not result.in_sand[-1]
 
 
-def test_execute_dry_run_reports_tracking_and_metrics(traj, goal, tmp_path):
-    write_trajectory(traj, tmp_path / "traj.csv")
+def test_execute_dry_run_reports_tracking_and_metrics(goal, tmp_path):
+    plan = plan_bcpp(goal.heights, goal.mask(), START, SandConfig())
+    traj, meta = export_plan(plan.start, plan.waypoints, tmp_path / "traj.csv")
+    assert meta == tmp_path / "traj.json" and len(traj.waypoints) == len(plan.waypoints) + 1
     save_goal(goal, tmp_path / "goal.npy")
     runner = CliRunner()
     out = tmp_path / "report.json"
