@@ -275,6 +275,8 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
         raise TrajectoryFileError(f"{path}: malformed trajectory ({err})") from None
     if header != COLUMNS or table.shape[1] != len(COLUMNS) or len(table) < 1:
         raise TrajectoryFileError(f"{path}: expected the columns {','.join(COLUMNS)}")
+    if not len(waypoints) == len(times) == len(joints) >= 1:
+        raise TrajectoryFileError(f"{json_path}: waypoints, their times and joints must match")
     if not np.isfinite(table).all():
         raise TrajectoryFileError(f"{path}: samples must be finite")
     if not np.allclose(np.diff(table[:, 0]), period, rtol=0, atol=1e-6):
