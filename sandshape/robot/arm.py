@@ -72,7 +72,7 @@ class ArmBatch:
     # -- state -----------------------------------------------------------------------------
     @property
     def tool_position(self) -> np.ndarray:
-        """``(B, 3)`` tool-bottom positions [m] in the box frame (copy)."""
+        """``(B, 3)`` tool-bottom positions [m] in the box frame (copy), of the current joints."""
         return self._site_pos.copy()
 
     def tilt(self) -> np.ndarray:
@@ -138,6 +138,8 @@ class ArmBatch:
             lam_inv = jac @ minv_jt
             force = np.linalg.solve(lam_inv, accel[..., None])[..., 0]
             self._apply(np.einsum("bji,bj->bi", jac, force) + self._bias)
+        # mj_step leaves the kinematics of the state before its last integration: refresh them
+        mujoco.mj_kinematics(self.model, self.data)
 
     def track_joints(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
         """One physics step of computed-torque tracking of joint references ``(B, 6)``."""
@@ -148,6 +150,7 @@ class ArmBatch:
         torque = np.zeros(self.model.nv)
         mujoco.mj_mulM(self.model, self.data, torque, accel)
         self._apply(torque.reshape(self.n, 6) + self._bias)
+        mujoco.mj_kinematics(self.model, self.data)
 
     def clear_flags(self) -> None:
         """Reset the saturation and joint-limit flags."""

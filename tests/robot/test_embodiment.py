@@ -60,8 +60,11 @@ def test_move_tracks_a_one_centimetre_command_within_a_tenth_of_a_millimetre():
     assert np.allclose(info["tracking_error_m"], np.linalg.norm(target - moved, axis=1))
     assert not info["unreachable"].any() and not info["torque_saturated"].any()
     assert info["tilt_rad"].max() < 1e-3
-    # the sand sim saw the arm's actual tool
+    # the sand sim saw the arm's actual tool, the forward kinematics of its joints now
     assert np.abs(sim.tool_pos - moved).max() < 1e-12
+    for b in range(2):
+        fk = arm.arm.kinematics.tool_position(arm.arm.qpos[b])
+        assert np.abs(fk - moved[b]).max() < 1e-12
 
 
 def test_tracking_lags_a_large_command_as_a_critically_damped_20hz_osc():
