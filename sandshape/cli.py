@@ -45,6 +45,9 @@ app.add_typer(goals_app, name="goals")
 from sandshape.commands.demo import demo  # noqa: E402
 
 app.command("demo")(demo)
+from sandshape.commands.execute import execute  # noqa: E402
+
+app.command("execute")(execute)
 
 
 def run() -> None:

@@ -97,15 +97,19 @@ def test_unknown_kinds_are_config_errors(kwargs, message):
 
 
 @pytest.mark.parametrize(
-    "kwargs, message",
+    "registry, kwargs, message",
     [
-        ({"height_source": "reconstructed"}, "height source 'reconstructed' is not available"),
-        ({"robot": "ur5e"}, "robot 'ur5e' is not available in this installation"),
+        (HEIGHT_SOURCES, {"height_source": "ghost"}, "height source 'ghost' is not available"),
+        (EMBODIMENTS, {"robot": "ghost"}, "robot 'ghost' is not available in this installation"),
     ],
 )
-def test_kinds_not_installed_yet_are_one_clear_error(kwargs, message):
-    with pytest.raises(ConfigError, match=message):
-        ShapingCore(EnvConfig(**kwargs), 1)
+def test_registered_kinds_whose_module_is_missing_are_one_clear_error(registry, kwargs, message):
+    registry.register("ghost", "sandshape.not_installed:Ghost")
+    try:
+        with pytest.raises(ConfigError, match=message):
+            ShapingCore(EnvConfig(**kwargs), 1)
+    finally:
+        registry.unregister("ghost")
 
 
 def test_height_source_is_observed_and_seeded_per_episode(plugin_module, small_goals):

@@ -76,13 +76,20 @@ def test_make_strategy_is_case_insensitive_and_converts_options():
         ("rand:steps=2.5", "steps of method 'rand' must be an integer"),
         ("rand:steps=0", "steps must be a positive integer"),
         ("rand:steps=1,steps=2", "given twice"),
-        ("mpc", "method 'mpc' is not available in this installation"),
-        ("rl:policy.zip", "method 'rl' is not available in this installation"),
     ],
 )
-def test_bad_options_and_unavailable_methods(text, message):
+def test_bad_options(text, message):
     with pytest.raises(ConfigError, match=message):
         make_strategy(text)
+
+
+def test_registered_method_whose_module_is_missing_is_one_clear_error():
+    METHODS.register("ghost", "sandshape.not_installed:Ghost")
+    try:
+        with pytest.raises(ConfigError, match="method 'ghost' is not available"):
+            make_strategy("ghost:path=policy.zip")
+    finally:
+        METHODS.unregister("ghost")
 
 
 def test_spec_is_picklable_and_hashable():
@@ -153,9 +160,8 @@ def test_cli_methods_case_insensitive_and_errors_in_one_line(tmp_path):
     assert ok.exit_code == 0, ok.output
     assert "rand:steps=5" in ok.output.lower()
     for method, message in [
-        ("mpc", "method 'mpc' is not available in this installation"),
+        ("telepathy", "unknown method 'telepathy'"),
         ("bcpp:depth=1", "unknown option 'depth'"),
-        ("rl:policy.zip", "method 'rl' is not available"),
     ]:
         result = runner.invoke(app, ["evaluate", "--method", method, "--episodes", "2"])
         assert result.exit_code == 1
@@ -170,7 +176,7 @@ def test_cli_methods_case_insensitive_and_errors_in_one_line(tmp_path):
 def test_cli_height_source_and_robot(tmp_path):
     runner = CliRunner()
     for flag, name, message in [
-        ("--robot", "ur5e", "robot 'ur5e' is not available in this installation"),
+        ("--robot", "kuka", "unknown robot 'kuka'"),
         ("--height-source", "lidar", "unknown height source 'lidar'"),
     ]:
         result = runner.invoke(app, ["evaluate", flag, name, "--episodes", "2"])
