@@ -1,0 +1,188 @@
+"""Pinhole depth camera: intrinsics, pose in the box frame, pixel rays, projection.
+
+Frames: the box frame is sandshape's world (x, y from the box corner, z above the floor,
+metres). The camera frame is the optical frame of OpenCV and ROS: x right, y down, z forward
+along the optical axis. Pixel ``(u, v)`` = (column, row) has its centre at integer coordinates.
+Depth is the z coordinate in the camera frame (what depth cameras report), not the ray length.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sandshape.errors import ConfigError
+from sandshape.perception.config import CameraConfig
+from sandshape.sim.config import SandConfig
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of a rectified (distortion-free) image.
+
+    Parameters
+    ----------
+    width, height : int
+        Image size [px].
+    fx, fy : float
+        Focal lengths [px].
+    cx, cy : float
+        Principal point [px].
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    def __post_init__(self) -> None:
+        values = (self.fx, self.fy, self.cx, self.cy)
+        if not (self.width >= 1 and self.height >= 1):
+            raise ConfigError(f"image size must be positive, got {self.width} x {self.height}")
+        if not (all(math.isfinite(v) for v in values) and self.fx > 0 and self.fy > 0):
+            raise ConfigError(f"intrinsics need finite fx, fy > 0 and finite cx, cy, got {values}")
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, vfov_deg: float) -> Intrinsics:
+        """Square pixels, principal point at the image centre, vertical field of view [deg]."""
+        fy = (height / 2.0) / math.tan(math.radians(vfov_deg) / 2.0)
+        return cls(int(width), int(height), fy, fy, (width - 1) / 2.0, (height - 1) / 2.0)
+
+    def crop(self, u0: int, v0: int, u1: int, v1: int) -> Intrinsics:
+        """The intrinsics of the sub-image of columns ``u0:u1`` and rows ``v0:v1``."""
+        return Intrinsics(u1 - u0, v1 - v0, self.fx, self.fy, self.cx - u0, self.cy - v0)
+
+    def pixel_rays(self) -> np.ndarray:
+        """``(height, width, 3)`` camera-frame ray of each pixel, scaled to z = 1."""
+        u = (np.arange(self.width) - self.cx) / self.fx
+        v = (np.arange(self.height) - self.cy) / self.fy
+        rays = np.ones((self.height, self.width, 3))
+        rays[..., 0] = u[None, :]
+        rays[..., 1] = v[:, None]
+        return rays
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A camera pose in the box frame: ``p_box = rotation @ p_camera + position``.
+
+    Parameters
+    ----------
+    rotation : numpy.ndarray
+        ``(3, 3)`` rotation from the camera's optical frame to the box frame (its columns are
+        the camera's x, y, z axes in box coordinates).
+    position : numpy.ndarray
+        ``(3,)`` optical centre in the box frame [m].
+    """
+
+    rotation: np.ndarray
+    position: np.ndarray
+
+    def __post_init__(self) -> None:
+        rotation = np.asarray(self.rotation, dtype=np.float64)
+        position = np.asarray(self.position, dtype=np.float64)
+        if rotation.shape != (3, 3) or position.shape != (3,):
+            raise ConfigError(
+                f"a pose needs a 3 x 3 rotation and a 3-vector position, got shapes "
+                f"{rotation.shape} and {position.shape}"
+            )
+        if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(position))):
+            raise ConfigError("the camera pose must be finite")
+        if (
+            not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
+            or np.linalg.det(rotation) < 0
+        ):
+            raise ConfigError("the camera rotation must be orthonormal with determinant +1")
+        object.__setattr__(self, "rotation", rotation)
+        object.__setattr__(self, "position", position)
+
+    @classmethod
+    def look_at(cls, position, target, up=(0.0, 0.0, 1.0)) -> Pose:
+        """The pose at ``position`` whose optical axis points at ``target``, image up ~ ``up``."""
+        position = np.asarray(position, dtype=np.float64)
+        forward = np.asarray(target, dtype=np.float64) - position
+        if np.linalg.norm(forward) == 0:
+            raise ConfigError("look_at: the target coincides with the camera position")
+        forward /= np.linalg.norm(forward)
+        right = np.cross(forward, np.asarray(up, dtype=np.float64))
+        if np.linalg.norm(right) < 1e-9:
+            raise ConfigError("look_at: the viewing direction is parallel to 'up'")
+        right /= np.linalg.norm(right)
+        down = np.cross(forward, right)
+        return cls(np.column_stack([right, down, forward]), position)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Intrinsics, pose and valid depth range of one depth camera.
+
+    Parameters
+    ----------
+    intrinsics : Intrinsics
+    pose : Pose
+    near, far : float
+        Valid depth range [m].
+    """
+
+    intrinsics: Intrinsics
+    pose: Pose
+    near: float = 0.3
+    far: float = 1.0
+
+    @classmethod
+    def default(cls, sand: SandConfig, config: CameraConfig = CameraConfig()) -> Camera:
+        """The camera of ``config`` beside the box of ``sand``, aimed at the sand's centre."""
+        box_x, box_y = sand.box_size
+        position = (box_x / 2.0, -config.standoff, sand.h0 + config.height_above_sand)
+        target = (box_x / 2.0, box_y / 2.0, sand.h0)
+        width, height = config.image_size
+        return cls(
+            Intrinsics.from_fov(width, height, config.vfov_deg),
+            Pose.look_at(position, target),
+            config.near,
+            config.far,
+        )
+
+    def world_rays(self) -> np.ndarray:
+        """``(height * width, 3)`` box-frame ray directions, unit component along the axis."""
+        rays = self.intrinsics.pixel_rays().reshape(-1, 3)
+        return rays @ self.pose.rotation.T
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates ``(..., 2)`` (u, v) and depths ``(...)`` of box-frame points."""
+        cam = (np.asarray(points, dtype=np.float64) - self.pose.position) @ self.pose.rotation
+        k = self.intrinsics
+        depth = cam[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.stack(
+                [k.fx * cam[..., 0] / depth + k.cx, k.fy * cam[..., 1] / depth + k.cy], axis=-1
+            )
+        return uv, depth
+
+    def crop(self, u0: int, v0: int, u1: int, v1: int) -> Camera:
+        """The camera of the sub-image of columns ``u0:u1`` and rows ``v0:v1``."""
+        return Camera(self.intrinsics.crop(u0, v0, u1, v1), self.pose, self.near, self.far)
+
+    def box_window(self, sand: SandConfig, top: float) -> tuple[int, int, int, int]:
+        """``(u0, v0, u1, v1)``: the smallest image window that sees the whole box volume
+        ``[0, X] x [0, Y] x [0, top]``; raises ``ConfigError`` if the camera sees none of it."""
+        box_x, box_y = sand.box_size
+        corners = np.array(
+            [[x, y, z] for x in (0.0, box_x) for y in (0.0, box_y) for z in (0.0, top)]
+        )
+        uv, depth = self.project(corners)
+        k = self.intrinsics
+        if np.any(depth <= 0):
+            # part of the box behind the camera: its projection is unbounded, keep the image
+            return 0, 0, k.width, k.height
+        u0 = max(int(math.floor(uv[:, 0].min())), 0)
+        v0 = max(int(math.floor(uv[:, 1].min())), 0)
+        u1 = min(int(math.ceil(uv[:, 0].max())) + 1, k.width)
+        v1 = min(int(math.ceil(uv[:, 1].max())) + 1, k.height)
+        if u0 >= u1 or v0 >= v1:
+            raise ConfigError("the camera does not see the sand box: check its pose")
+        return u0, v0, u1, v1
