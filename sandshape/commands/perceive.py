@@ -33,12 +33,20 @@ def perceive(
     depth_scale: float = typer.Option(
         0.001, "--depth-scale", help="Metres per unit of a 16-bit PNG."
     ),
+    tool: str = typer.Option(
+        None,
+        "--tool",
+        help="Tool bottom centre 'x,y,z' [m, box frame]: its points are not sand.",
+    ),
+    tool_size: str = typer.Option(
+        "0.02,0.02,0.15", "--tool-size", help="Tool box 'x,y,z' extent [m]."
+    ),
 ) -> None:
     """Rebuild the sand's height map from one depth image of a camera beside the box."""
     import numpy as np
 
     from sandshape.errors import ConfigError
-    from sandshape.perception import Binning, Camera, Fill, Reconstructor
+    from sandshape.perception import Binning, Camera, Fill, Occluders, Reconstructor
     from sandshape.perception.io import (
         PerceptionInputError,
         read_depth,
@@ -66,7 +74,11 @@ def perceive(
             f"{k.width} x {k.height}"
         )
     camera.box_window(sand, sand.max_height)  # raises when the box is not in view at all
-    result = Reconstructor(camera, sand, bin_mode, fill_mode)(image[None])
+    robot = None
+    if tool is not None:
+        pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
+        robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
+    result = Reconstructor(camera, sand, bin_mode, fill_mode)(image[None], robot)
     observed = result.observed[0]
     valid = int(np.isfinite(image).sum())
     if not observed.any():
@@ -85,6 +97,20 @@ def perceive(
     )
     if plot is not None:
         typer.echo(f"wrote {_plot(plot, image, heights, observed, sand)}")
+
+
+def _triple(flag: str, text: str) -> tuple[float, float, float]:
+    import math
+
+    from sandshape.errors import ConfigError
+
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise ConfigError(f"{flag} must be three numbers 'x,y,z' in metres, got {text!r}")
+    return values  # type: ignore[return-value]
 
 
 def _plot(path: Path, image, heights, observed, sand) -> Path:

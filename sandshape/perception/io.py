@@ -80,9 +80,10 @@ def read_depth(path: Path | str, depth_scale: float = PNG_DEPTH_SCALE) -> np.nda
         import imageio.v3 as iio
 
         try:
-            data = iio.imread(path)
-        except Exception as err:  # imageio raises many kinds for a broken file
-            raise PerceptionInputError(f"{path}: cannot read the PNG ({err})") from None
+            data = iio.imread(path, plugin="pillow")
+        except Exception as err:  # imageio and Pillow raise many kinds for a broken file
+            reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise PerceptionInputError(f"{path}: cannot read the PNG ({reason})") from None
         if data.ndim != 2 or data.dtype != np.uint16:
             raise PerceptionInputError(
                 f"{path}: a depth PNG must be 16-bit single-channel (millimetres), got "
@@ -103,7 +104,7 @@ def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PN
     if units.max(initial=0.0) > np.iinfo(np.uint16).max:
         raise ConfigError("depth too large for a 16-bit PNG at this scale")
     path = Path(path)
-    iio.imwrite(path, np.round(units).astype(np.uint16))
+    iio.imwrite(path, np.round(units).astype(np.uint16), plugin="pillow")
     return path
 
 

@@ -13,7 +13,7 @@ from sandshape.perception import (
     Occluders,
     Reconstructor,
 )
-from tests.perception.helpers import SAND, hidden_fraction, pit
+from perception_helpers import SAND, hidden_fraction, pit
 
 CAMERA = Camera.default(SAND)
 RENDERER = DepthRenderer(CAMERA, SAND)
