@@ -33,6 +33,9 @@ def perceive(
     depth_scale: float = typer.Option(
         0.001, "--depth-scale", help="Metres per unit of a 16-bit PNG."
     ),
+    edge_filter: float = typer.Option(
+        0.01, "--edge-filter", help="Drop pixels with a depth jump above this [m]; 0: keep all."
+    ),
     tool: str = typer.Option(
         None,
         "--tool",
@@ -78,7 +81,12 @@ def perceive(
     if tool is not None:
         pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
         robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
-    result = Reconstructor(camera, sand, bin_mode, fill_mode)(image[None], robot)
+    if not edge_filter >= 0:
+        raise ConfigError(f"--edge-filter must be >= 0 m, got {edge_filter}")
+    reconstructor = Reconstructor(
+        camera, sand, bin_mode, fill_mode, edge_filter=edge_filter if edge_filter > 0 else None
+    )
+    result = reconstructor(image[None], robot)
     observed = result.observed[0]
     valid = int(np.isfinite(image).sum())
     if not observed.any():

@@ -144,6 +144,9 @@ class PerceptionConfig:
         on the robot [m].
     tool_height : float
         Height of the end-effector box above its bottom [m] (it occludes the sand).
+    edge_filter : float or None
+        Pixels whose depth differs from a 4-neighbour's by more than this are dropped as
+        possible flying pixels [m]; None keeps all.
     """
 
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -153,6 +156,7 @@ class PerceptionConfig:
     fill_value: float | None = None
     robot_margin: float = 0.005
     tool_height: float = 0.15
+    edge_filter: float | None = 0.01
 
     def __post_init__(self) -> None:
         try:
@@ -162,5 +166,7 @@ class PerceptionConfig:
             raise ConfigError(str(err)) from None
         if not (self.robot_margin >= 0 and self.tool_height > 0):
             raise ConfigError("robot_margin must be >= 0 m and tool_height > 0 m")
+        if self.edge_filter is not None and not self.edge_filter > 0:
+            raise ConfigError(f"edge_filter must be > 0 m or None, got {self.edge_filter}")
         if self.fill_value is not None and not math.isfinite(self.fill_value):
             raise ConfigError(f"fill_value must be finite, got {self.fill_value}")

@@ -290,12 +290,29 @@ def _on_robot(boxes, capsules, item, x, y, z, margin):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, item,
-              heights, counts):  # fmt: skip
+def _at_edge(depth, item, p, width, n_pix, d, edge_jump):
+    """A 4-neighbour's depth differs by more than ``edge_jump``: a possible flying pixel."""
+    v = p // width
+    u = p - v * width
+    if u > 0 and abs(depth[item, p - 1] - d) > edge_jump:
+        return True
+    if u < width - 1 and abs(depth[item, p + 1] - d) > edge_jump:
+        return True
+    if v > 0 and abs(depth[item, p - width] - d) > edge_jump:
+        return True
+    return p + width < n_pix and abs(depth[item, p + width] - d) > edge_jump
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
+              edge_jump, item, heights, counts):  # fmt: skip
     rows, cols = heights.shape[1], heights.shape[2]
-    for p in range(depth.shape[1]):
+    n_pix = depth.shape[1]
+    for p in range(n_pix):
         z_cam = depth[item, p]
         if not (near <= z_cam <= far):  # also NaN
+            continue
+        if edge_jump > 0.0 and _at_edge(depth, item, p, width, n_pix, z_cam, edge_jump):
             continue
         x = origin[0] + z_cam * dirs[p, 0]
         y = origin[1] + z_cam * dirs[p, 1]
@@ -325,16 +342,16 @@ def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, 
 
 @njit(cache=True, error_model="numpy")
 def bin_points_serial(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode,
-                      heights, counts):  # fmt: skip
+                      width, edge_jump, heights, counts):  # fmt: skip
     """Same as ``bin_points`` on one thread."""
     for item in range(depth.shape[0]):
-        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, item,
-                  heights, counts)  # fmt: skip
+        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
+                  edge_jump, item, heights, counts)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def bin_points(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode,
-               heights, counts):  # fmt: skip
+def bin_points(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
+               edge_jump, heights, counts):  # fmt: skip
     """Bin the depth pixels of every item into cell heights (mean, min or max) and counts.
 
     ``depth`` (B, P) float32 [m], ``dirs`` (P, 3) world ray directions of unit optical-axis
@@ -342,8 +359,8 @@ def bin_points(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far,
     dropped. ``heights`` (B, H, W) and ``counts`` must be zero on entry; empty cells stay 0.
     """
     for item in prange(depth.shape[0]):
-        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, item,
-                  heights, counts)  # fmt: skip
+        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
+                  edge_jump, item, heights, counts)  # fmt: skip
 
 
 # -- noise ----------------------------------------------------------------------------------

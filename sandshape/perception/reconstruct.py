@@ -89,6 +89,10 @@ class Reconstructor:
         Height of empty cells under ``Fill.CONSTANT`` [m]; default ``sand.h0``.
     robot_margin : float
         Points within this distance of a robot shape are dropped [m].
+    edge_filter : float or None
+        Drop pixels whose depth differs from a 4-neighbour's by more than this [m]: the
+        flying pixels a depth camera reports across an occlusion edge (tool silhouette, pit
+        rim), which would otherwise put sand in mid-air. None keeps every pixel.
     """
 
     def __init__(
@@ -99,6 +103,7 @@ class Reconstructor:
         fill: Fill = Fill.CONSTANT,
         fill_value: float | None = None,
         robot_margin: float = 0.005,
+        edge_filter: float | None = 0.01,
     ) -> None:
         self.camera = camera
         self.sand = sand
@@ -106,6 +111,7 @@ class Reconstructor:
         self.fill = Fill(fill)
         self.fill_value = sand.h0 if fill_value is None else float(fill_value)
         self.robot_margin = float(robot_margin)
+        self.edge_filter = 0.0 if edge_filter is None else float(edge_filter)
         self._dirs = np.ascontiguousarray(camera.world_rays())
 
     def __call__(self, depth: np.ndarray, robot: Occluders | None = None) -> Reconstruction:
@@ -134,8 +140,8 @@ class Reconstructor:
         binner(
             flat, self.camera.pose.position, self._dirs, float(self.sand.cell_size),
             float(self.sand.max_height), robot.boxes, robot.capsules, self.robot_margin,
-            float(self.camera.near), float(self.camera.far), _MODES[self.binning], heights,
-            counts,
+            float(self.camera.near), float(self.camera.far), _MODES[self.binning], k.width,
+            self.edge_filter, heights, counts,
         )  # fmt: skip
         fill_empty(heights, counts > 0, self.fill, self.fill_value)
         return Reconstruction(heights, counts)

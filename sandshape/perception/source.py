@@ -65,7 +65,7 @@ class ReconstructedHeights:
         self.renderer = DepthRenderer(Camera.default(self.sand, self.config.camera), self.sand)
         self.reconstructor = Reconstructor(
             self.renderer.camera, self.sand, self.config.binning, self.config.fill,
-            self.config.fill_value, self.config.robot_margin,
+            self.config.fill_value, self.config.robot_margin, self.config.edge_filter,
         )  # fmt: skip
         # Until a reset hands out episode generators, box b's noise comes from seed b.
         self._seeds = np.arange(self.batch_size, dtype=np.uint64)

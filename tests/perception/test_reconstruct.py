@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from perception_helpers import SAND, hidden_fraction, pit
 
 from sandshape.perception import (
     Binning,
     Camera,
     DepthRenderer,
     Fill,
+    NoiseConfig,
     Occluders,
     Reconstructor,
+    apply_depth_noise,
 )
-from perception_helpers import SAND, hidden_fraction, pit
 
 CAMERA = Camera.default(SAND)
 RENDERER = DepthRenderer(CAMERA, SAND)
@@ -57,8 +59,8 @@ def test_min_mean_max_order_the_rim_cells():
     mean = reconstruct(heights, binning=Binning.MEAN).heights
     high = reconstruct(heights, binning=Binning.MAX).heights
     assert np.all(low <= mean + 1e-12) and np.all(mean <= high + 1e-12)
-    rim = heights[0, 12, 15], low[0, 12, 15], high[0, 12, 15]
-    assert rim[1] < rim[2]  # a rim cell's points span the wall
+    # the far wall faces the camera: the cell beyond the pit sees the slope up to the bed
+    assert low[0, 18, 15] < high[0, 18, 15] - 0.002
     flat = (slice(None), slice(0, 5), slice(None))
     assert np.allclose(low[flat], high[flat], atol=FLAT_TOL)
 
@@ -155,3 +157,15 @@ def test_matches_mujoco_ray_casting_on_an_hfield():
     assert in_box.sum() > 10_000
     assert np.isfinite(ours[in_box]).all()
     assert np.abs(ours[in_box] - dist[in_box]).max() < 1e-6  # the same surface
+
+
+def test_the_edge_filter_drops_flying_pixels_at_the_tool_silhouette():
+    heights = np.full((1, *SAND.grid_shape), SAND.h0)
+    robot = Occluders.tool(np.array([[0.16, 0.16, SAND.h0 - 0.01]]), TOOL_SIZE, TOOL_HEIGHT)
+    flying = NoiseConfig(depth_sigma_coeff=0.0, dropout=0.0, flying_prob=1.0)
+    seeds = np.array([5], np.uint64)
+    depth = apply_depth_noise(RENDERER.render(heights, robot), flying, seeds, seeds * 0)
+    raw = Reconstructor(RENDERER.camera, SAND, edge_filter=None)(depth, robot)
+    kept = Reconstructor(RENDERER.camera, SAND)(depth, robot)
+    assert raw.heights.max() > SAND.h0 + 0.005  # sand in mid-air behind the tool's edges
+    assert kept.heights.max() < SAND.h0 + 1e-6
