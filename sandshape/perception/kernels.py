@@ -67,7 +67,7 @@ def _triangle_hit(ox, oy, oz, dx, dy, dz, ta, tb, x0, y0, ic, a, bu, bv):
     return math.inf
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _quad_hit(fields, item, r, s, ox, oy, oz, dx, dy, dz, ta, tb, c, ic):
     """First hit in ``[ta, tb]`` with the two triangles of quad ``(r, s)`` (else inf)."""
     h00 = fields[item, r, s]
@@ -102,7 +102,7 @@ def _half_hit(ox, oy, oz, dx, dy, dz, t0, t1, g, x0, y0, ic, h00, h10, h01, h11)
     return _triangle_hit(ox, oy, oz, dx, dy, dz, t0, t1, x0, y0, ic, h00, h11 - h01, h01 - h00)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _field_hit(fields, item, ztop, c, ox, oy, oz, dx, dy, dz, ix, iy, iz):
     """Ray parameter of the first hit with the padded height field (inf when none);
     ``ix, iy, iz`` are the inverse direction components (inf for 0): divisions are slow."""
@@ -386,7 +386,7 @@ def _uniform(key, stream):
     return ((z >> np.uint64(11)) + np.uint64(1)) * (1.0 / 9007199254740994.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _noise_item(clean, out, item, seed, frame, width, sigma_coeff, dropout, flying, edge_jump):
     n_pix = clean.shape[1]
     base = _splitmix(seed ^ _splitmix(frame))
@@ -425,6 +425,14 @@ def _noise_item(clean, out, item, seed, frame, width, sigma_coeff, dropout, flyi
         if dropout > 0.0 and _uniform(key, 5) < dropout:
             d = np.nan
         out[item, p] = d
+
+
+@njit(cache=True, error_model="numpy")
+def depth_noise_serial(clean, out, seeds, frames, width, sigma_coeff, dropout, flying, edge_jump):
+    """Same as ``depth_noise`` on one thread."""
+    for item in range(clean.shape[0]):
+        _noise_item(clean, out, item, seeds[item], frames[item], width, sigma_coeff, dropout,
+                    flying, edge_jump)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
