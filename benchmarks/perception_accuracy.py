@@ -139,10 +139,8 @@ def main() -> None:
         )
     goals = np.concatenate(chosen)
     heights, tool, share = mid_episode(config, goals)
-    scenes.append(
-        Scene(f"mid-episode B-CPP ({share:.0%} tool in sand)", heights, tool,
-              goal_mask(goals, sand.h0))
-    )  # fmt: skip
+    print(f"mid-episode: B-CPP halfway through its plan, the tool in the sand in {share:.0%}")
+    scenes.append(Scene("mid-episode", heights, tool, goal_mask(goals, sand.h0)))
 
     settings = {"clean": PerceptionConfig(), "noisy": PerceptionConfig(noise=NoiseConfig())}
     table = Table(title="H^R against H^P: |error| [mm], unseen cells [%]")

@@ -1,13 +1,13 @@
 """Headless depth rendering of sand boxes (height field + robot shapes), batched over B.
 
 Why a ray caster of our own and not MuJoCo's ``mj_multiRay`` on an ``hfield``: both intersect
-the same triangulated surface (``benchmarks/perception_speed.py`` checks that their depths
-agree), but ours runs all B boxes in one compiled call and only walks the few quads a ray
-crosses below the box's highest sand, where ``mj_multiRay`` takes one box per call (one MuJoCo
-model or one ``hfield`` upload per box) and tests every geom's bounding volume. Measured on the
-2-core development machine at the default camera (box window, 11,860 rays per frame; load
-average about 4): ours 0.52 ms per frame at B = 1 and 0.25 ms per frame at B = 64, MuJoCo
-4.0 ms per frame plus the ``hfield`` update. Neither needs OpenGL.
+the same triangulated surface (their depths agree to 3e-8 m, float32 rounding; a test checks
+it), but ours runs all B boxes in one compiled call and only walks the few quads a ray crosses
+below the batch's highest sand, where ``mj_multiRay`` takes one box per call (one model or one
+``hfield`` upload per box) and is several times slower per ray. ``benchmarks/perception_speed.py``
+on the 2-core development machine (load average 4-5, CPU times, the same 14,816 rays of the
+default camera on a pit with the tool in it): ours 1.4 ms per frame at B = 1 and 1.2 ms per box
+at B = 64; ``mj_multiRay`` 11 ms per frame. Neither needs OpenGL.
 """
 
 from __future__ import annotations
