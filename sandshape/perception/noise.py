@@ -13,7 +13,6 @@ import numpy as np
 
 from sandshape.perception import kernels
 from sandshape.perception.config import NoiseConfig
-from sandshape.perception.render import PARALLEL_MIN_RAYS
 
 
 def episode_seeds(rngs: Sequence[np.random.Generator]) -> np.ndarray:
@@ -40,12 +39,7 @@ def apply_depth_noise(
     batch, rows, cols = depth.shape
     clean = np.ascontiguousarray(depth.reshape(batch, -1), dtype=np.float32)
     out = np.empty_like(clean)
-    kernel = (
-        kernels.depth_noise
-        if clean.size >= PARALLEL_MIN_RAYS and batch > 1
-        else (kernels.depth_noise_serial)
-    )
-    kernel(
+    kernels.depth_noise(
         clean, out, np.asarray(seeds, dtype=np.uint64), np.asarray(frames, dtype=np.uint64),
         cols, float(noise.depth_sigma_coeff), float(noise.dropout), float(noise.flying_prob),
         float(noise.edge_jump),
