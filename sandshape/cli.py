@@ -48,6 +48,9 @@ app.command("demo")(demo)
 from sandshape.commands.execute import execute  # noqa: E402
 
 app.command("execute")(execute)
+from sandshape.commands.perceive import perceive  # noqa: E402
+
+app.command("perceive")(perceive)
 
 
 def run() -> None:

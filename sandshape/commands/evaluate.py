@@ -40,7 +40,11 @@ def evaluate(
     batch_size: int = typer.Option(50, "--batch-size", help="Episodes per simulator batch."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
     height_source: str = typer.Option(
-        "privileged", "--height-source", help="What the methods observe (a registered name)."
+        "privileged",
+        "--obs",
+        "--height-source",
+        help="What the methods observe: privileged (the simulator's heights) or reconstructed "
+        "(depth camera); any registered height source.",
     ),
     robot: str = typer.Option(
         "kinematic", "--robot", help="What moves the tool (a registered embodiment name)."
