@@ -3,5 +3,6 @@
 from sandshape.sim.config import SandConfig
 from sandshape.sim.relax import relax
 from sandshape.sim.sim import SandSim
+from sandshape.sim.state import SimState
 
-__all__ = ["SandConfig", "SandSim", "relax"]
+__all__ = ["SandConfig", "SandSim", "SimState", "relax"]

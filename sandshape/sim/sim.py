@@ -7,6 +7,7 @@ import numpy as np
 from sandshape.errors import ConfigError
 from sandshape.sim import kernels
 from sandshape.sim.config import SandConfig
+from sandshape.sim.state import SimState
 
 # Batches at least this large run the kernel on all CPU threads; smaller ones run serially:
 # a parallel region waits for its slowest thread, and on a busy machine (other processes on
@@ -84,6 +85,8 @@ class SandSim:
         self._placed = np.zeros(self._batch_size, dtype=np.bool_)
         self._full_relax = np.zeros(self._batch_size, dtype=np.bool_)
         self._touched = np.zeros(self._batch_size, dtype=np.int64)
+        self._unconverged = np.zeros(self._batch_size, dtype=np.int64)
+        self._compacted = np.zeros(self._batch_size, dtype=np.float64)
         size_x, size_y = config.tool_size
         self._kernel_params = (
             float(size_x),
@@ -160,6 +163,61 @@ class SandSim:
         surface = np.where(around, self._heights, -np.inf).max(axis=(1, 2))
         return self.in_sand() | (placed & (self._pos[:, 2] < surface))
 
+    def get_state(self) -> SimState:
+        """An exact copy of every box's state (heights, tool and the kernels' bookkeeping).
+
+        Cheap (a few array copies). ``set_state`` of it, on this or another simulator of the
+        same grid and batch size, continues bit for bit as this one would.
+        """
+        arrays = {name: array.copy() for name, array in self._state_arrays().items()}
+        return SimState(**arrays, cell_size=float(self._config.cell_size))
+
+    def set_state(self, state: SimState) -> None:
+        """Restore every box from ``state`` (copied in; ``state`` stays unchanged).
+
+        Raises
+        ------
+        ConfigError
+            If ``state`` is no ``SimState``, or its batch size or grid differs from this
+            simulator's.
+        """
+        if not isinstance(state, SimState):
+            raise ConfigError(f"set_state needs a SimState, got {type(state).__name__}")
+        if state.batch_size != self._batch_size:
+            raise ConfigError(
+                f"state has batch size {state.batch_size}, this simulator {self._batch_size}"
+                " (use state.select(...) to pick or replicate boxes)"
+            )
+        grid = tuple(int(n) for n in self._config.grid_shape)
+        if state.grid_shape != grid or state.cell_size != self._config.cell_size:
+            raise ConfigError(
+                f"state grid {state.grid_shape} x {state.cell_size} m differs from this "
+                f"simulator's {grid} x {self._config.cell_size} m"
+            )
+        for name, target in self._state_arrays().items():
+            given = getattr(state, name)
+            if given.shape != target.shape or given.dtype != target.dtype:
+                raise ConfigError(
+                    f"state.{name} has shape {given.shape} and dtype {given.dtype}, expected "
+                    f"{target.shape} and {target.dtype}"
+                )
+        for name, target in self._state_arrays().items():
+            np.copyto(target, getattr(state, name))
+
+    def _state_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays that make up the state, by ``SimState`` field name."""
+        return {
+            "heights": self._heights,
+            "tool_pos": self._pos,
+            "obstacle": self._obstacle,
+            "footprint": self._footprints,
+            "placed": self._placed,
+            "pending_relax": self._full_relax,
+            "touched": self._touched,
+            "unconverged": self._unconverged,
+            "compacted": self._compacted,
+        }
+
     # -- dynamics ------------------------------------------------------------------------
     def reset(
         self, heights: np.ndarray | None = None, env_indices: np.ndarray | None = None
@@ -210,6 +268,8 @@ class SandSim:
         self._footprints[index] = 0
         self._placed[index] = False
         self._touched[index] = 0
+        self._unconverged[index] = 0
+        self._compacted[index] = 0.0
 
     def step(self, tool_pos: np.ndarray) -> None:
         """Move every tool to ``tool_pos`` (B, 3) [m], sweeping the sand on the way.
