@@ -3,9 +3,10 @@
 Runs 40-step episodes of random tool moves (uniform increments of up to 4 cm per axis, the
 tool starting 2 cm above the sand over the central area, positions clipped to the box as an
 environment would) through ``SandSim`` at B = 1 and B = 256, and one 40-step episode of the same
-moves through the reference model (``../shared/bench/reference_model.py`` from the repository
-root, on its own 60 x 30 grid in mm, box-centred) in the same process. JIT compilation is
-excluded (a warm-up episode runs first).
+moves through the paper's released sand model (re-implemented in NumPy in
+``benchmarks/reference_model.py``, on its own 60 x 30 grid in mm, box-centred) in the same
+process. JIT compilation is excluded (a warm-up episode runs first). Timings are wall-clock;
+the machine's load average is printed with them.
 
 Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]``.
 The last line is ``ratio_b1=<x> ratio_b256=<y>``: sandshape env steps per second (one batched
@@ -15,7 +16,7 @@ step of B boxes counts as B steps) over the reference model's steps per second.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,9 @@ from sandshape.sim.trajectories import random_tool_walk
 
 STEPS = 40
 MAX_INCREMENT = 0.04  # m per axis per step
-REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "bench" / "reference_model.py"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the yardstick beside this file
+
+from reference_model import ReferenceSandModel  # noqa: E402
 
 
 def random_moves(
@@ -62,18 +65,9 @@ def time_sandshape(
     return STEPS * batch * episodes / elapsed, in_sand / (batch * episodes), drift
 
 
-def load_reference():
-    spec = importlib.util.spec_from_file_location("reference_model", REFERENCE.resolve())
-    if spec is None or spec.loader is None or not REFERENCE.exists():
-        sys.exit(f"reference model not found at {REFERENCE.resolve()}")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.ReferenceSandModel
-
-
 def time_reference(config: SandConfig, moves: np.ndarray) -> float:
     """Steps per second of the reference model on the same moves (one box)."""
-    model = load_reference()()
+    model = ReferenceSandModel()
     width, depth = config.box_size
     # box corner [m] -> box centre [mm]
     x_mm = (moves[:, 0, 0] - width / 2) * 1000.0
@@ -95,6 +89,8 @@ def main() -> None:
     args = parser.parse_args()
     config = SandConfig()
     rng = np.random.default_rng(args.seed)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
 
     rate_b1, sand_b1, drift_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
     print(

@@ -3,9 +3,19 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from sandshape.errors import ConfigError
+
+
+# Largest relaxation iteration cap accepted (the kernels count sweeps in 64-bit integers; a
+# settling that needs more than this is a bug to report, not a budget to grant).
+MAX_RELAX_ITER = 10**9
+# How far a tool position may lie outside the box before ``SandSim.step`` clips it, in box
+# sizes: far enough that a clipped tool never touches the sand, near enough that a sweep from
+# one end of the workspace to the other takes a bounded number of sub-steps.
+WORKSPACE_MARGIN_BOXES = 1.0
 
 
 @dataclass(frozen=True)
@@ -15,6 +25,10 @@ class SandConfig:
     The grid is cell-centred: cell ``(i, j)`` (row ``i`` = y, column ``j`` = x) has its centre at
     ``x = (j + 1/2) * cell_size``, ``y = (i + 1/2) * cell_size`` from the box corner. Heights are
     metres above the box floor.
+
+    The material parameters a model-mismatch study should perturb (with
+    ``dataclasses.replace``) are ``repose_angle_deg`` (and ``start_angle_deg``),
+    ``deposit_scale`` and ``press_rim_fraction``; the others are geometry and numerics.
 
     Parameters
     ----------
@@ -27,15 +41,29 @@ class SandConfig:
     max_height : float
         Largest height the box can hold [m].
     repose_angle_deg : float
-        Angle of repose [deg]; steeper neighbour slopes are unstable.
+        Angle of repose [deg]: sand that flows settles at this slope (the stop angle).
+    start_angle_deg : float or None
+        Slope [deg] above which resting sand starts to flow; ``None`` (default) is
+        ``repose_angle_deg`` (one angle). A larger start angle models the hysteresis of real
+        sand: slopes between the two angles stay where they are.
     tool_size : tuple of float
         ``(x, y)`` extent of the end-effector's footprint [m].
+    deposit_scale : float
+        Scale of the band that receives displaced sand (dimensionless, default 1): the band
+        reaches ``deposit_scale * d * tan(45 deg + theta / 2)`` beyond the tool, ``d`` the cut
+        depth (the passive-wedge length of a blade cutting ``d`` deep).
+    press_rim_fraction : float
+        Share of the volume a downward press displaces that goes to the rim (default 1: sand
+        is incompressible); the rest is compacted away (``SandSim.compacted()`` counts it),
+        like the flow factor of Chrono's SCM terrain.
     relax_tol : float
         Height excess above the stable difference that still counts as stable [m].
     relax_max_iter : int
-        Cap on relaxation iterations per settling.
-    sweep_step : float
-        Longest sub-step of a swept tool move [m]; at most half a cell.
+        Cap on relaxation sweeps per settling; a settling stopped by it is counted
+        (``SandSim.unconverged()``), never hidden.
+    sweep_step : float or None
+        Longest sub-step of a swept tool move [m], at most half a cell; ``None`` (default) is
+        half a cell, or half the tool's smaller side if that is shorter.
 
     Raises
     ------
@@ -48,54 +76,98 @@ class SandConfig:
     h0: float = 0.06
     max_height: float = 0.20
     repose_angle_deg: float = 30.0
+    start_angle_deg: float | None = None
     tool_size: tuple[float, float] = (0.02, 0.02)
-    relax_tol: float = 1e-7
+    deposit_scale: float = 1.0
+    press_rim_fraction: float = 1.0
+    relax_tol: float = 1e-5
     relax_max_iter: int = 2000
-    sweep_step: float = 0.005
+    sweep_step: float | None = None
 
     def __post_init__(self) -> None:
-        rows, cols = self.grid_shape
-        checks = [
-            (
-                int(rows) == rows and int(cols) == cols and rows >= 3 and cols >= 3,
-                f"grid_shape must be two integers >= 3, got {self.grid_shape}",
-            ),
-            (
-                self.cell_size > 0 and math.isfinite(self.cell_size),
-                f"cell_size must be a positive length in metres, got {self.cell_size}",
-            ),
-            (
-                0 <= self.h0 < self.max_height,
-                f"need 0 <= h0 < max_height, got h0={self.h0}, max_height={self.max_height}",
-            ),
-            (math.isfinite(self.max_height), f"max_height must be finite, got {self.max_height}"),
-            (
-                0 < self.repose_angle_deg < 90,
-                f"repose_angle_deg must lie in (0, 90), got {self.repose_angle_deg}",
-            ),
-            (
-                len(self.tool_size) == 2 and all(0 < s < math.inf for s in self.tool_size),
-                f"tool_size must be two positive lengths in metres, got {self.tool_size}",
-            ),
-            (self.relax_tol >= 0, f"relax_tol must be >= 0, got {self.relax_tol}"),
-            (
-                int(self.relax_max_iter) == self.relax_max_iter and self.relax_max_iter >= 1,
-                f"relax_max_iter must be a positive integer, got {self.relax_max_iter}",
-            ),
-            (
-                0 < self.sweep_step <= self.cell_size / 2,
-                f"sweep_step must lie in (0, cell_size / 2 = {self.cell_size / 2}], "
-                f"got {self.sweep_step}",
-            ),
-        ]
-        for ok, message in checks:
+        for ok, message in self._checks():
             if not ok:
                 raise ConfigError(message)
+
+    def _checks(self):
+        """``(condition, message)`` pairs, evaluated lazily so a failed one stops the rest."""
+        shape = self.grid_shape
+        yield (
+            isinstance(shape, tuple | list)
+            and len(shape) == 2
+            and all(_is_int(n) and n >= 3 for n in shape),
+            f"grid_shape must be two integers >= 3 (rows, cols), got {shape!r}",
+        )
+        yield (
+            _is_real(self.cell_size) and 0 < self.cell_size < math.inf,
+            f"cell_size must be a positive length in metres, got {self.cell_size!r}",
+        )
+        yield (
+            _is_real(self.max_height) and 0 < self.max_height < math.inf,
+            f"max_height must be a positive finite length in metres, got {self.max_height!r}",
+        )
+        yield (
+            _is_real(self.h0) and 0 <= self.h0 < self.max_height,
+            f"need 0 <= h0 < max_height, got h0={self.h0!r}, max_height={self.max_height!r}",
+        )
+        yield (
+            _is_real(self.repose_angle_deg) and 0 < self.repose_angle_deg < 90,
+            f"repose_angle_deg must lie in (0, 90), got {self.repose_angle_deg!r}",
+        )
+        yield (
+            self.start_angle_deg is None
+            or (_is_real(self.start_angle_deg) and self.repose_angle_deg <= self.start_angle_deg < 90),
+            f"start_angle_deg must be None or lie in [repose_angle_deg = {self.repose_angle_deg},"
+            f" 90), got {self.start_angle_deg!r}",
+        )
+        yield (
+            isinstance(self.tool_size, tuple | list)
+            and len(self.tool_size) == 2
+            and all(_is_real(s) and 0 < s < math.inf for s in self.tool_size),
+            f"tool_size must be two positive lengths in metres, got {self.tool_size!r}",
+        )
+        width, depth = self.box_size
+        yield (
+            self.tool_size[0] <= width - 2 * self.cell_size
+            and self.tool_size[1] <= depth - 2 * self.cell_size,
+            f"tool_size {tuple(self.tool_size)} m leaves no room in the {width:g} x {depth:g} m"
+            f" box (grid_shape {tuple(self.grid_shape)} x cell_size {self.cell_size} m) for the"
+            " sand it displaces: it must be at least two cells smaller than the box",
+        )
+        yield (
+            _is_real(self.deposit_scale) and 0 < self.deposit_scale < math.inf,
+            f"deposit_scale must be a positive number, got {self.deposit_scale!r}",
+        )
+        yield (
+            _is_real(self.press_rim_fraction) and 0 <= self.press_rim_fraction <= 1,
+            f"press_rim_fraction must lie in [0, 1], got {self.press_rim_fraction!r}",
+        )
+        yield (
+            _is_real(self.relax_tol) and 0 <= self.relax_tol < math.inf,
+            f"relax_tol must be a finite length >= 0 in metres, got {self.relax_tol!r}",
+        )
+        yield (
+            _is_int(self.relax_max_iter) and 1 <= self.relax_max_iter <= MAX_RELAX_ITER,
+            f"relax_max_iter must be an integer in [1, {MAX_RELAX_ITER}], got"
+            f" {self.relax_max_iter!r}",
+        )
+        yield (
+            self.sweep_step is None
+            or (_is_real(self.sweep_step) and 0 < self.sweep_step <= self.cell_size / 2),
+            f"sweep_step must be None (half a cell) or lie in (0, cell_size / 2], and you set"
+            f" sweep_step={self.sweep_step!r} with cell_size={self.cell_size!r}",
+        )
 
     @property
     def repose_slope(self) -> float:
         """``tan`` of the angle of repose (dimensionless)."""
         return math.tan(math.radians(self.repose_angle_deg))
+
+    @property
+    def start_slope(self) -> float:
+        """``tan`` of the angle above which sand starts to flow (dimensionless)."""
+        angle = self.repose_angle_deg if self.start_angle_deg is None else self.start_angle_deg
+        return math.tan(math.radians(angle))
 
     @property
     def max_step_orthogonal(self) -> float:
@@ -108,6 +180,43 @@ class SandConfig:
         return math.sqrt(2.0) * self.cell_size * self.repose_slope
 
     @property
+    def wedge_factor(self) -> float:
+        """Deposition band length per metre of cut depth: ``deposit_scale * tan(45 + theta/2)``."""
+        return self.deposit_scale * math.tan(math.radians(45.0 + self.repose_angle_deg / 2.0))
+
+    @property
+    def sub_step(self) -> float:
+        """Longest sub-step of a swept move [m] (``sweep_step``, or its default)."""
+        if self.sweep_step is not None:
+            return float(self.sweep_step)
+        return min(self.cell_size, *self.tool_size) / 2.0
+
+    @property
     def box_size(self) -> tuple[float, float]:
         """``(x, y)`` extent of the box [m]."""
         return self.grid_shape[1] * self.cell_size, self.grid_shape[0] * self.cell_size
+
+    @property
+    def workspace(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """``(low, high)`` corners [m] of the region tool positions are clipped to.
+
+        One box size beyond the box on every side in x and y (a tool further out cannot touch
+        the sand), the floor to twice ``max_height`` in z.
+        """
+        width, depth = self.box_size
+        mx, my = WORKSPACE_MARGIN_BOXES * width, WORKSPACE_MARGIN_BOXES * depth
+        return (-mx, -my, 0.0), (width + mx, depth + my, 2.0 * self.max_height)
+
+
+def _is_int(value) -> bool:
+    """A whole number (int, or a float with no fraction), not a bool."""
+    if isinstance(value, bool):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    return isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer()
+
+
+def _is_real(value) -> bool:
+    """A finite or infinite real number (not NaN, not a bool)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and value == value

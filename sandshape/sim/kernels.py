@@ -5,25 +5,37 @@ Everything here works on plain arrays in SI units (metres). ``sandshape.sim.sim.
 
 Relaxation
 ----------
-A pair of neighbouring cells is stable when its height difference is at most ``limit``
-(``c * tan(theta)`` for 4-neighbours, ``sqrt(2) * c * tan(theta)`` for diagonals) plus a
-tolerance. Every sweep moves sand synchronously (Jacobi) from the higher to the lower cell of
-each unstable pair (see ``relax_region`` and ``_flow``). Every transfer is antisymmetric (``-f``
-on one cell, ``+f`` on the other), so volume is conserved to float rounding, and no cell gives
-away more than its largest excess, so none becomes negative.
+A pair of neighbouring cells is unstable when its height difference exceeds its start limit
+(``c * tan(theta_start)`` for 4-neighbours, ``sqrt(2)`` times that for diagonals) plus a
+tolerance; it then sheds sand until it reaches its stop limit (the same with the angle of
+repose). Every sweep moves sand synchronously (Jacobi) from the higher to the lower cell of
+each unstable pair, each pair moving ``excess / (1 + max(gives, takes))`` (``_flow``): a lone
+pair lands exactly on its limit, a cell in several pairs never gives more than its largest
+excess. Flows approach the limit from above and never overshoot it, so sand settles *at* the
+angle of repose. Every transfer is antisymmetric, so volume is conserved to float rounding,
+and no height becomes negative.
 
-Only a rectangle is swept: the bounding box of the cells that changed in the previous iteration,
+Only a rectangle is swept: the bounding box of the cells that changed in the previous sweep,
 grown by one cell. A pair can only turn unstable when one of its cells changes, so outside that
 box nothing can be unstable; the result is exact on the whole grid, not only near the tool.
 
 Tool
 ----
-The footprint is the set of cells whose centres lie in the half-open rectangle
-``[x - sx/2, x + sx/2) x [y - sy/2, y + sy/2)``; a tool whose size is a whole number of cells
-covers exactly that many cells wherever it is (clipped to the box). Sand above the tool bottom
-in the footprint is removed and added to the ring of cells around the footprint, weighted
-towards the direction of motion. Footprint cells the tool touches are obstacles: they take part
-in no relaxation while the tool is there.
+The tool is the rectangle ``[x - sx/2, x + sx/2] x [y - sy/2, y + sy/2]``; each cell is covered
+by the area fraction ``a = fx * fy`` of it that lies under the tool. Within a cell the model
+keeps two parts in mind: the part under the tool's previous position (its sand at most at the
+previous bottom) and the rest. A sub-step removes, from each part the tool now covers, the
+sand above the new bottom, so the displaced volume is the swept area times the depth, to
+sub-cell resolution and in any direction. Cells more than half under the tool along both axes
+(the ``tool_mask``) are obstacles while the tool is in the sand: they take part in no settling.
+
+The displaced sand goes to a band around the tool that reaches ``L = k * d`` beyond it (``d``
+the cut depth, ``k = deposit_scale * tan(45 deg + theta / 2)``, the passive-wedge length of a
+blade), weighted by ``a_v + a_h * (1 + cos phi) / 2`` (``phi`` between the motion and the
+direction from the tool to the cell; ``a_v``, ``a_h`` the vertical and horizontal shares of the
+motion): a press spreads it evenly, a stroke heaps a berm ahead and levees beside its path and
+leaves nothing behind. The band is weighted by area (a cell partly inside receives its share),
+so it does not depend on the cell size.
 """
 
 from __future__ import annotations
@@ -33,12 +45,32 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# Positions further than this many cells outside the grid are clamped before they are turned
-# into integer indices (the tool is far outside the box either way; this avoids int overflow).
-_FAR_CELLS = 1.0e6
+# Settlings between the sub-steps of one move use this multiple of ``relax_tol``; the move's
+# last settling restores ``relax_tol`` everywhere (see ``step_one``).
+INTERMEDIATE_TOL_FACTOR = 10.0
+# Coverage fractions this close to 0 or 1 are snapped there: tool edges that lie on cell edges
+# must not leave slivers of float rounding (1e-16 of a cell) that count as touching a cell.
+_SNAP = 1e-9
 
 
-@njit(cache=True, inline="always")
+def _compile(**options):
+    """``numba.njit(cache=True, **options)``, or without the cache where none can be written.
+
+    Numba refuses to cache a function when neither the package's ``__pycache__`` nor a user
+    cache directory is writable (a read-only install, an unwritable home); the kernels then
+    compile on every import instead of failing it.
+    """
+
+    def decorate(function):
+        try:
+            return njit(cache=True, **options)(function)
+        except RuntimeError:
+            return njit(cache=False, **options)(function)
+
+    return decorate
+
+
+@_compile(inline="always")
 def _forward_pair(i, j, n, limit_orth, limit_diag):
     """Neighbour ``(k, m)`` of ``(i, j)`` in forward direction ``n`` and the pair's limit.
 
@@ -54,35 +86,29 @@ def _forward_pair(i, j, n, limit_orth, limit_diag):
     return i + 1, j - 1, limit_diag
 
 
-@njit(cache=True, inline="always")
-def _flow(excess, limit, gives, takes):
+@_compile(inline="always")
+def _flow(excess, gives, takes):
     """Sand moved from the higher cell of an unstable pair to the lower one [m].
 
-    ``gives``: unstable pairs the higher cell gives to; ``takes``: unstable pairs the lower cell
-    takes from (both >= 1). The base share ``excess / (1 + max(gives, takes))`` settles a lone
-    pair exactly at the limit in one sweep, and so a column with eight lower neighbours or a
-    pit fed from all sides. Alone it lets a surplus trickle down a slope at the limit by
-    halving every sweep, a long tail down to the tolerance. Where the lower cell is fed by at
-    most two cells (a slope, not a pit), ``min(excess, limit) / gives`` is added: the surplus
-    then rolls down such a slope whole, and a lone pair (or two feeding one) still ends
-    between level and its limit, never reversed. Pits get no extra share, so a collapsing hole
-    fills lowest at its centre. No cell gives more than ``sum(excess) / gives <= max(excess)``,
-    less than its height, so none turns negative.
+    ``excess`` is the difference above the stop limit; ``gives``: unstable pairs the higher cell
+    gives to, ``takes``: unstable pairs the lower cell takes from (both >= 1). A lone pair
+    lands exactly on its limit in one sweep; shared cells move less, so no pair overshoots and
+    no cell gives more than its largest excess (less than its height).
     """
-    extra = min(excess, limit) / gives if takes <= 2 else 0.0
-    return (excess + extra) / (1.0 + max(gives, takes))
+    return excess / (1.0 + max(gives, takes))
 
 
-@njit(cache=True)
+@_compile()
 def relax_region(
-    h, obstacle, down, up, delta, r0, r1, c0, c1, limit_orth, limit_diag, tol, max_iter
-):
+    h, obstacle, down, up, delta, r0, r1, c0, c1, start_orth, start_diag, stop_orth, stop_diag,
+    tol, max_iter,
+):  # fmt: skip
     """Settle the sand of one box in place, starting from the rectangle ``[r0, r1) x [c0, c1)``.
 
-    Each sweep is synchronous (Jacobi): first every unstable pair (difference above its limit
-    plus ``tol``) is counted at both of its cells, then every such pair moves ``_flow`` from its
-    higher to its lower cell, all at once. Synchronous updates favour no direction, so a
-    symmetric field stays symmetric (a sequential sweep drags sand along its visiting order).
+    Each sweep is synchronous (Jacobi): first every unstable pair (difference above its start
+    limit plus ``tol``) is counted at both of its cells, then every such pair moves ``_flow``
+    of its excess over the stop limit from its higher to its lower cell, all at once.
+    Synchronous updates favour no direction, so a symmetric field stays symmetric.
 
     Parameters
     ----------
@@ -97,18 +123,20 @@ def relax_region(
     r0, r1, c0, c1 : int
         Rows ``[r0, r1)`` and columns ``[c0, c1)`` that may hold unstable pairs. Everything
         outside must be stable (the caller's invariant).
-    limit_orth, limit_diag : float
-        Largest stable difference between 4- and diagonal neighbours [m].
+    start_orth, start_diag, stop_orth, stop_diag : float
+        Start and stop limits of 4- and diagonal neighbours [m].
     tol : float
-        Excess over the limit that still counts as stable [m].
+        Excess over the start limit that still counts as stable [m].
     max_iter : int
         Cap on sweeps.
 
     Returns
     -------
-    int
+    sweeps : int
         Number of sweeps that moved sand; ``max_iter + 1`` when the cap stopped an unsettled
         field.
+    er0, er1, ec0, ec1 : int
+        Rectangle of the cells whose height changed (empty: ``rows, 0, cols, 0``).
     """
     rows, cols = h.shape
     r0 = max(r0, 0)
@@ -116,6 +144,10 @@ def relax_region(
     r1 = min(r1, rows)
     c1 = min(c1, cols)
     sweeps = 0
+    er0 = rows
+    er1 = 0
+    ec0 = cols
+    ec1 = 0
     while r0 < r1 and c0 < c1:
         # pass 1: count the unstable pairs of every cell; box of the cells involved
         nr0 = rows
@@ -128,7 +160,7 @@ def relax_region(
                     continue
                 hij = h[i, j]
                 for n in range(4):
-                    k, m, limit = _forward_pair(i, j, n, limit_orth, limit_diag)
+                    k, m, limit = _forward_pair(i, j, n, start_orth, start_diag)
                     if k >= r1 or m < c0 or m >= c1 or obstacle[k, m]:
                         continue
                     d = hij - h[k, m]
@@ -145,14 +177,18 @@ def relax_region(
                     nc0 = min(nc0, j, m)
                     nc1 = max(nc1, j, m)
         if nr1 < 0:
-            return sweeps
+            return sweeps, er0, er1, ec0, ec1
         if sweeps >= max_iter:
             for i in range(nr0, nr1 + 1):
                 for j in range(nc0, nc1 + 1):
                     down[i, j] = 0
                     up[i, j] = 0
-            return max_iter + 1
+            return max_iter + 1, er0, er1, ec0, ec1
         sweeps += 1
+        er0 = min(er0, nr0)
+        er1 = max(er1, nr1 + 1)
+        ec0 = min(ec0, nc0)
+        ec1 = max(ec1, nc1 + 1)
         # pass 2: antisymmetric flows; both cells of an unstable pair lie in the box
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
@@ -160,16 +196,17 @@ def relax_region(
                     continue
                 hij = h[i, j]
                 for n in range(4):
-                    k, m, limit = _forward_pair(i, j, n, limit_orth, limit_diag)
+                    k, m, limit = _forward_pair(i, j, n, start_orth, start_diag)
                     if k > nr1 or m < nc0 or m > nc1 or obstacle[k, m]:
                         continue
+                    stop = stop_orth if n < 2 else stop_diag
                     d = hij - h[k, m]
                     if d > limit + tol:
-                        f = _flow(d - limit, limit, down[i, j], up[k, m])
+                        f = _flow(d - stop, down[i, j], up[k, m])
                         delta[i, j] -= f
                         delta[k, m] += f
                     elif -d > limit + tol:
-                        f = _flow(-d - limit, limit, down[k, m], up[i, j])
+                        f = _flow(-d - stop, down[k, m], up[i, j])
                         delta[k, m] -= f
                         delta[i, j] += f
         # pass 3: apply, clear the scratch
@@ -184,12 +221,15 @@ def relax_region(
         r1 = min(nr1 + 2, rows)
         c0 = max(nc0 - 1, 0)
         c1 = min(nc1 + 2, cols)
-    return sweeps
+    return sweeps, er0, er1, ec0, ec1
 
 
-@njit(cache=True, parallel=True)
-def relax_batch(h, obstacle, limit_orth, limit_diag, tol, max_iter, sweeps):
-    """Settle every box of ``h`` (B, H, W) in place over its whole grid; sweeps per box out."""
+@_compile(parallel=True)
+def relax_batch(h, obstacle, limits, tol, max_iter, sweeps):
+    """Settle every box of ``h`` (B, H, W) in place over its whole grid; sweeps per box out.
+
+    ``limits`` = (start_orth, start_diag, stop_orth, stop_diag) [m].
+    """
     n, rows, cols = h.shape
     for b in prange(n):
         down = np.zeros((rows, cols), dtype=np.int32)
@@ -197,144 +237,248 @@ def relax_batch(h, obstacle, limit_orth, limit_diag, tol, max_iter, sweeps):
         delta = np.zeros((rows, cols), dtype=np.float64)
         sweeps[b] = relax_region(
             h[b], obstacle[b], down, up, delta, 0, rows, 0, cols,
-            limit_orth, limit_diag, tol, max_iter,
-        )  # fmt: skip
+            limits[0], limits[1], limits[2], limits[3], tol, max_iter,
+        )[0]  # fmt: skip
 
 
-@njit(cache=True)
-def _index_range(lo_edge, size, n_exact, cell, count):
-    """Cells ``[a, b)`` whose centres lie in ``[lo_edge, lo_edge + size)``, clipped to the grid."""
-    u = lo_edge / cell - 0.5
-    u = min(max(u, -_FAR_CELLS), _FAR_CELLS)
-    a = math.ceil(u)
-    b = a + n_exact if n_exact > 0 else math.ceil(u + size / cell)
-    a = min(max(a, 0), count)
-    b = min(max(b, a), count)
-    return a, b
+# -- footprint ---------------------------------------------------------------------------------
+@_compile()
+def axis_cover(lo, hi, cell, count):
+    """Cells of one axis under the interval ``[lo, hi]``.
+
+    Returns ``(a, b, ma, mb)``: cells ``[a, b)`` overlap the interval, cells ``[ma, mb)`` lie at
+    least half under it (the mask along this axis), both clipped to ``[0, count)``.
+    """
+    a = min(max(math.floor(lo / cell), 0), count)
+    b = min(max(math.ceil(hi / cell), a), count)
+    ma = b
+    mb = a
+    for j in range(a, b):
+        if cover_fraction(lo, hi, j, cell) >= 0.5 - _SNAP:
+            ma = min(ma, j)
+            mb = max(mb, j + 1)
+    if mb <= ma:
+        ma = a
+        mb = a
+    return a, b, ma, mb
 
 
-@njit(cache=True)
-def footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols):
-    """Footprint rectangle ``(i0, i1, j0, j1)`` (rows ``[i0, i1)``, columns ``[j0, j1)``)."""
-    j0, j1 = _index_range(x - 0.5 * size_x, size_x, nx_exact, cell, cols)
-    i0, i1 = _index_range(y - 0.5 * size_y, size_y, ny_exact, cell, rows)
+@_compile(inline="always")
+def cover_fraction(lo, hi, j, cell):
+    """Fraction of cell ``j`` (``[j c, (j + 1) c]``) under ``[lo, hi]``, snapped to 0 and 1."""
+    f = (min(hi, (j + 1) * cell) - max(lo, j * cell)) / cell
+    if f < _SNAP:
+        return 0.0
+    if f > 1.0 - _SNAP:
+        return 1.0
+    return f
+
+
+@_compile()
+def mask_rect(x, y, size_x, size_y, cell, rows, cols):
+    """``(i0, i1, j0, j1)``: the cells at least half under the tool along both axes."""
+    _, _, j0, j1 = axis_cover(x - 0.5 * size_x, x + 0.5 * size_x, cell, cols)
+    _, _, i0, i1 = axis_cover(y - 0.5 * size_y, y + 0.5 * size_y, cell, rows)
+    if j0 >= j1 or i0 >= i1:
+        return 0, 0, 0, 0
     return i0, i1, j0, j1
 
 
-@njit(cache=True)
-def _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell):
-    """Share weight of ring cell (i, j): even for pressing, forward for the horizontal motion
-    (the positive dot product of its unit offset from the tool centre with the motion)."""
-    ox = (j + 0.5) * cell - x
-    oy = (i + 0.5) * cell - y
-    norm = math.sqrt(ox * ox + oy * oy)
-    dot = 0.0
-    if norm > 0.0:
-        dot = max((ox * ux + oy * uy) / norm, 0.0)
-    return a_v + a_h * dot
+# -- tool ----------------------------------------------------------------------------------------
+@_compile()
+def _cut(h, px, py, pz, x, y, z, size_x, size_y, cell, placing, apply):
+    """Sand the tool removes moving from ``(px, py, pz)`` to ``(x, y, z)`` (one sub-step).
 
-
-@njit(cache=True)
-def _displace(h, obstacle, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell):
-    """Push the sand above the tool bottom into the ring; mark touched cells as obstacles.
-
-    Returns the number of footprint cells the tool touches (bottom at or below the surface)
-    and whether any sand moved.
+    Each covered cell is seen as the part under the previous tool (area fraction ``a_p``, sand
+    at most at ``pz``) and the rest; of each, the share the tool covers now loses its sand above
+    ``z``. With ``apply`` the heights are lowered in place. Returns the removed height sum [m]
+    (volume / c^2), the removal-weighted cut depth [m] and the covered cells the tool bottom
+    touches (at or below their sand).
     """
     rows, cols = h.shape
-    if i0 >= i1 or j0 >= j1:
-        return 0, False
-    ri0 = max(i0 - 1, 0)
-    ri1 = min(i1 + 1, rows)
-    rj0 = max(j0 - 1, 0)
-    rj1 = min(j1 + 1, cols)
-    n_ring = (ri1 - ri0) * (rj1 - rj0) - (i1 - i0) * (j1 - j0)
-    # The tool is in the sand when its bottom lies below the surface somewhere in or around its
-    # footprint. Then every footprint cell is an obstacle, also those already dug below the tool
-    # bottom: sand from the ring must not avalanche into the space the tool body fills.
-    surface = -math.inf
-    for i in range(ri0, ri1):
-        for j in range(rj0, rj1):
-            surface = max(surface, h[i, j])
-    immersed = z < surface
-    excess = 0.0
+    hx = 0.5 * size_x
+    hy = 0.5 * size_y
+    a, b, _, _ = axis_cover(x - hx, x + hx, cell, cols)
+    c, d, _, _ = axis_cover(y - hy, y + hy, cell, rows)
+    removed = 0.0
+    depth = 0.0
     touched = 0
+    for i in range(c, d):
+        fy_n = cover_fraction(y - hy, y + hy, i, cell)
+        fy_p = 0.0 if placing else cover_fraction(py - hy, py + hy, i, cell)
+        fy_o = 0.0 if placing else cover_fraction(max(y, py) - hy, min(y, py) + hy, i, cell)
+        for j in range(a, b):
+            a_n = fy_n * cover_fraction(x - hx, x + hx, j, cell)
+            if a_n <= 0.0:
+                continue
+            a_p = fy_p * cover_fraction(px - hx, px + hx, j, cell)
+            a_o = fy_o * cover_fraction(max(x, px) - hx, min(x, px) + hx, j, cell)
+            hij = h[i, j]
+            # the part under the previous tool holds sand up to its bottom at most; the rest
+            # holds what remains of the cell's mean
+            h_p = min(hij, pz)
+            h_r = hij if a_p >= 1.0 else (hij - a_p * h_p) / (1.0 - a_p)
+            cut_p = a_o * max(h_p - z, 0.0)
+            cut_r = (a_n - a_o) * max(h_r - z, 0.0)
+            if (a_o > 0.0 and h_p >= z) or (a_n > a_o and h_r >= z):
+                touched += 1
+            cut = min(cut_p + cut_r, hij)
+            if cut > 0.0:
+                removed += cut
+                depth += cut_p * (h_p - z) + cut_r * (h_r - z)
+                if apply:
+                    h[i, j] = hij - cut
+    if removed > 0.0:
+        depth /= removed
+    return removed, depth, touched
+
+
+@_compile(inline="always")
+def _band_weight(i, j, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, reach, cell, size_x, size_y):
+    """Deposition weight of cell ``(i, j)``: in the band, by direction, outside the tool."""
+    cx = (j + 0.5) * cell
+    cy = (i + 0.5) * cell
+    ox = cx - min(max(cx, xl), xr)
+    oy = cy - min(max(cy, yl), yr)
+    r = math.sqrt(ox * ox + oy * oy)
+    # share of the cell (along the radius) within ``reach`` of the tool
+    g = min(max((reach + 0.5 * cell - r) / cell, 0.0), 1.0)
+    if g <= 0.0:
+        return 0.0
+    free = 1.0 - cover_fraction(xl, xr, j, cell) * cover_fraction(yl, yr, i, cell)
+    if free <= 0.0:
+        return 0.0
+    if r <= 0.0:
+        # centre under the tool: the direction from the tool centre, scaled to its half sizes
+        ox = (cx - x) / size_x
+        oy = (cy - y) / size_y
+        r = math.sqrt(ox * ox + oy * oy)
+    cos_phi = (ox * ux + oy * uy) / r if r > 0.0 else 0.0
+    return g * free * (a_v + a_h * max(cos_phi, 0.0))
+
+
+@_compile()
+def _band(weight, depth, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, wedge):
+    """Deposition weights of the band around the tool at ``(x, y)`` for a cut ``depth`` deep.
+
+    Writes the weights into ``weight`` (H, W), zero on entry; returns their sum and the
+    rectangle ``(r0, r1, c0, c1)`` of the cells with a weight (empty, sum 0, when no cell can
+    receive). Mask cells (at least half under the tool) receive nothing.
+    """
+    rows, cols = weight.shape
+    xl = x - 0.5 * size_x
+    xr = x + 0.5 * size_x
+    yl = y - 0.5 * size_y
+    yr = y + 0.5 * size_y
+    reach = wedge * depth
+    grow = reach + cell
+    r0 = min(max(math.floor((yl - grow) / cell), 0), rows)
+    r1 = min(max(math.ceil((yr + grow) / cell), r0), rows)
+    c0 = min(max(math.floor((xl - grow) / cell), 0), cols)
+    c1 = min(max(math.ceil((xr + grow) / cell), c0), cols)
+    _, _, m0, m1 = axis_cover(yl, yr, cell, rows)
+    _, _, n0, n1 = axis_cover(xl, xr, cell, cols)
+    for attempt in range(2):
+        if attempt == 1:
+            # only walls and the tool ahead: the sand goes evenly to the band all round
+            ux = 0.0
+            uy = 0.0
+            a_h = 0.0
+            a_v = 1.0
+        total = 0.0
+        b0 = rows
+        b1 = -1
+        e0 = cols
+        e1 = -1
+        for i in range(r0, r1):
+            for j in range(c0, c1):
+                if m0 <= i < m1 and n0 <= j < n1:
+                    continue
+                w = _band_weight(i, j, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, reach, cell,
+                                 size_x, size_y)  # fmt: skip
+                if w > 0.0:
+                    weight[i, j] = w
+                    total += w
+                    b0 = min(b0, i)
+                    b1 = max(b1, i)
+                    e0 = min(e0, j)
+                    e1 = max(e1, j)
+        if total > 0.0:
+            break
+    if not total > 0.0:
+        return 0.0, 0, 0, 0, 0
+    return total, b0, b1 + 1, e0, e1 + 1
+
+
+@_compile()
+def _spread(h, weight, removed, total, r0, r1, c0, c1):
+    """Add ``removed`` (height sum) to the cells of ``weight`` in proportion; zero ``weight``."""
+    given = 0.0
+    last_i = -1
+    last_j = -1
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            w = weight[i, j]
+            if w > 0.0:
+                share = removed * (w / total)
+                h[i, j] += share
+                given += share
+                weight[i, j] = 0.0
+                last_i = i
+                last_j = j
+    # the last receiving cell takes the rounding remainder: exactly `removed` is given
+    h[last_i, last_j] += removed - given
+
+
+@_compile()
+def _hold(hb, ob, x, y, z, i0, i1, j0, j1):
+    """Make the mask cells obstacles while the tool is in the sand.
+
+    The tool is in the sand when its bottom lies below the surface somewhere in or around its
+    mask; then every mask cell is an obstacle, also those already dug below the tool bottom:
+    sand around must not avalanche into the space the tool body fills. Returns the number of
+    obstacle cells.
+    """
+    rows, cols = hb.shape
+    if i0 >= i1 or j0 >= j1:
+        return 0
+    surface = -math.inf
+    for i in range(max(i0 - 1, 0), min(i1 + 1, rows)):
+        for j in range(max(j0 - 1, 0), min(j1 + 1, cols)):
+            surface = max(surface, hb[i, j])
+    held = 0
     for i in range(i0, i1):
         for j in range(j0, j1):
-            if h[i, j] >= z:
-                if n_ring > 0 and h[i, j] > z:
-                    excess += h[i, j] - z
-                    h[i, j] = z
-                obstacle[i, j] = True
-                touched += 1
-            elif immersed:
-                obstacle[i, j] = True
-    if excess <= 0.0:
-        return touched, False
-    # weights: even share for the downward (pressing) part of the motion, forward share for the
-    # horizontal part (positive dot product of the unit offset with the motion direction)
-    total_w = 0.0
-    for i in range(ri0, ri1):
-        for j in range(rj0, rj1):
-            if i0 <= i < i1 and j0 <= j < j1:
-                continue
-            total_w += _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell)
-    uniform = not total_w > 0.0
-    if uniform:
-        # only walls ahead: sand cannot vanish, so spread it over the whole ring
-        total_w = float(n_ring)
-    given = 0.0
-    left = n_ring
-    for i in range(ri0, ri1):
-        for j in range(rj0, rj1):
-            if i0 <= i < i1 and j0 <= j < j1:
-                continue
-            left -= 1
-            if left == 0:
-                # the last ring cell takes the remainder, so the ring receives exactly `excess`
-                h[i, j] += excess - given
-                break
-            w = 1.0 if uniform else _ring_weight(i, j, x, y, ux, uy, a_h, a_v, cell)
-            share = excess * (w / total_w)
-            h[i, j] += share
-            given += share
-    return touched, True
+            if z < surface or hb[i, j] >= z:
+                ob[i, j] = True
+                held += 1
+    return held
 
 
-@njit(cache=True)
-def step_one(
-    h,
-    obstacle,
-    down,
-    up,
-    delta,
-    pos,
-    target,
-    fp,
-    placed,
-    full_relax,
-    b,
-    size_x,
-    size_y,
-    nx_exact,
-    ny_exact,
-    cell,
-    limit_orth,
-    limit_diag,
-    tol,
-    max_iter,
-    sweep_step,
-):
+@_compile()
+def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, unconverged,
+             compacted, b, params):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
-    Returns the number of footprint cells the tool touches at the end (0: not in sand).
+    ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
+    max_iter, sub_step, wedge, rim_fraction). Returns the number of covered cells the tool
+    touches at the end (0: not in sand).
     """
+    size_x = params[0]
+    size_y = params[1]
+    cell = params[2]
+    tol = params[7]
+    max_iter = int(params[8])
+    sub_step = params[9]
+    wedge = params[10]
+    rim_fraction = params[11]
     hb = h[b]
     ob = obstacle[b]
+    wb = delta[b]  # deposition weights; relax_region's scratch, zero outside both
     rows, cols = hb.shape
     tx = target[b, 0]
     ty = target[b, 1]
-    tz = max(target[b, 2], 0.0)  # the tool cannot go below the floor
+    tz = target[b, 2]
     placing = not placed[b]
     if placing:
         # first step after a reset: place the tool without sweeping, like a vertical press
@@ -356,13 +500,15 @@ def step_one(
     a_h = 0.0
     a_v = 1.0  # no motion (placement, or standing still): spread evenly
     if dist > 0.0:
-        n_sub = max(1, math.ceil(dist / sweep_step - 1e-9))
+        n_sub = max(1, math.ceil(dist / sub_step - 1e-9))
         dxy = math.sqrt(dx * dx + dy * dy)
         if dxy > 0.0:
             ux = dx / dxy
             uy = dy / dxy
         a_h = dxy / dist
         a_v = max(-dz, 0.0) / dist
+    # share of the removed sand that reaches the band (the rest of a press is compacted)
+    keep = 1.0 - (1.0 - rim_fraction) * (a_v if dist > 0.0 else 1.0)
     touched = 0
     # pending relaxation: rectangle that may hold unstable pairs (empty: rows, 0, cols, 0)
     r0 = rows
@@ -379,9 +525,15 @@ def step_one(
     q1 = fp[b, 1]
     p0 = fp[b, 2]
     p1 = fp[b, 3]
-    i0, i1, j0, j1 = footprint(
-        px + dx / n_sub, py + dy / n_sub, size_x, size_y, nx_exact, ny_exact, cell, rows, cols
-    )
+    sx = px
+    sy = py
+    sz = pz
+    # rectangle settled only to the loose tolerance during this step
+    loose = INTERMEDIATE_TOL_FACTOR * tol
+    u0 = rows
+    u1 = 0
+    v0 = cols
+    v1 = 0
     for k in range(1, n_sub + 1):
         if k == n_sub:
             x = tx
@@ -392,6 +544,7 @@ def step_one(
             x = px + t * dx
             y = py + t * dy
             z = pz + t * dz
+        first = placing and k == 1
         # free the cells of the previous footprint: they may now collapse
         freed = 0
         for i in range(q0, q1):
@@ -399,13 +552,30 @@ def step_one(
                 if ob[i, j]:
                     freed += 1
                     ob[i, j] = False
-        if k > 1:
-            i0, i1, j0, j1 = footprint(x, y, size_x, size_y, nx_exact, ny_exact, cell, rows, cols)
-        touched, moved = _displace(hb, ob, x, y, z, i0, i1, j0, j1, ux, uy, a_h, a_v, cell)
+        i0, i1, j0, j1 = mask_rect(x, y, size_x, size_y, cell, rows, cols)
+        removed, depth, touched = _cut(hb, sx, sy, sz, x, y, z, size_x, size_y, cell, first,
+                                       False)  # fmt: skip
+        moved = False
+        if removed > 0.0:
+            # weights first: when no cell can receive the sand, none is removed
+            total, g0, g1, g2, g3 = _band(wb, depth, x, y, ux, uy, a_h, a_v, size_x, size_y,
+                                          cell, wedge)  # fmt: skip
+            if total > 0.0:
+                _cut(hb, sx, sy, sz, x, y, z, size_x, size_y, cell, first, True)
+                _spread(hb, wb, removed * keep, total, g0, g1, g2, g3)
+                compacted[b] += removed * (1.0 - keep) * cell * cell
+                moved = True
+                # the receivers and the cut cells changed, grown by one for their pairs
+                ka, kb, _, _ = axis_cover(x - 0.5 * size_x, x + 0.5 * size_x, cell, cols)
+                kc, kd, _, _ = axis_cover(y - 0.5 * size_y, y + 0.5 * size_y, cell, rows)
+                r0 = min(r0, g0 - 1, kc - 1)
+                r1 = max(r1, g1 + 1, kd + 1)
+                c0 = min(c0, g2 - 1, ka - 1)
+                c1 = max(c1, g3 + 1, kb + 1)
+        held = _hold(hb, ob, x, y, z, i0, i1, j0, j1)
         same = q0 == i0 and q1 == i1 and p0 == j0 and p1 == j1
-        if moved or freed != touched or (not same and freed + touched > 0):
-            # cells that changed height or obstacle state: the previous footprint, the new one
-            # and its ring; grown by one more cell for the pairs they form
+        if moved or freed != held or (not same and freed + held > 0):
+            # cells that changed obstacle state, grown by one cell for the pairs they form
             if q0 < q1 and p0 < p1:
                 r0 = min(r0, q0 - 1)
                 r1 = max(r1, q1 + 1)
@@ -420,24 +590,43 @@ def step_one(
         q1 = i1
         p0 = j0
         p1 = j1
-        if k < n_sub:
-            # while the next sub-step keeps this footprint (the tool only sinks or rises within
-            # its cells), its sand joins this one's before the ring settles: one avalanche
-            t = (k + 1) / n_sub
-            i0, i1, j0, j1 = footprint(
-                px + t * dx, py + t * dy, size_x, size_y, nx_exact, ny_exact, cell, rows, cols
-            )
-            if i0 == q0 and i1 == q1 and j0 == p0 and j1 == p1:
-                continue
+        sx = x
+        sy = y
+        sz = z
         if r0 < r1 and c0 < c1:
-            relax_region(
+            # between sub-steps a looser tolerance does (the berm sheds as the tool pushes);
+            # the last settling of the step sweeps every cell touched during it at ``tol``, so
+            # the step ends exactly as stable as ``tol`` says
+            last = k == n_sub
+            if last:
+                r0 = min(r0, u0)
+                r1 = max(r1, u1)
+                c0 = min(c0, v0)
+                c1 = max(c1, v1)
+            sweeps, e0, e1, e2, e3 = relax_region(
                 hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
-                limit_orth, limit_diag, tol, max_iter,
+                params[3], params[4], params[5], params[6], tol if last else loose, max_iter,
             )  # fmt: skip
+            if sweeps > max_iter:
+                unconverged[b] += 1
+            if not last:
+                # what may be stable only to the loose tolerance: the pending rectangle and
+                # every cell the settling changed, grown by one for their pairs
+                u0 = min(u0, r0, e0 - 1)
+                u1 = max(u1, r1, e1 + 1)
+                v0 = min(v0, c0, e2 - 1)
+                v1 = max(v1, c1, e3 + 1)
             r0 = rows
             r1 = 0
             c0 = cols
             c1 = 0
+        elif k == n_sub and u0 < u1 and v0 < v1:
+            sweeps = relax_region(
+                hb, ob, down[b], up[b], delta[b], u0, u1, v0, v1,
+                params[3], params[4], params[5], params[6], tol, max_iter,
+            )[0]  # fmt: skip
+            if sweeps > max_iter:
+                unconverged[b] += 1
     fp[b, 0] = q0
     fp[b, 1] = q1
     fp[b, 2] = p0
@@ -448,33 +637,23 @@ def step_one(
     return touched
 
 
-@njit(cache=True)
-def step_serial(
-    h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-    size_x, size_y, nx_exact, ny_exact, cell, limit_orth, limit_diag, tol, max_iter, sweep_step,
-):  # fmt: skip
+@_compile()
+def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
+                unconverged, compacted, params):  # fmt: skip
     """``step_one`` for every box, one after the other (lowest overhead for small batches)."""
     for b in range(h.shape[0]):
-        touched[b] = step_one(
-            h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, b,
-            size_x, size_y, nx_exact, ny_exact, cell, limit_orth, limit_diag, tol, max_iter,
-            sweep_step,
-        )  # fmt: skip
+        touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
+                              unconverged, compacted, b, params)  # fmt: skip
 
 
-@njit(cache=True, parallel=True)
-def step_parallel(
-    h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-    size_x, size_y, nx_exact, ny_exact, cell, limit_orth, limit_diag, tol, max_iter, sweep_step,
-):  # fmt: skip
+@_compile(parallel=True)
+def step_parallel(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
+                  unconverged, compacted, params):  # fmt: skip
     """``step_one`` for every box, boxes spread over the CPU threads (independent, so bitwise
     the same result as ``step_serial``)."""
     for b in prange(h.shape[0]):
-        touched[b] = step_one(
-            h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, b,
-            size_x, size_y, nx_exact, ny_exact, cell, limit_orth, limit_diag, tol, max_iter,
-            sweep_step,
-        )  # fmt: skip
+        touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
+                              unconverged, compacted, b, params)  # fmt: skip
 
 
 def empty_footprints(batch_size: int) -> np.ndarray:

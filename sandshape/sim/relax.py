@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from sandshape.errors import ConfigError
 from sandshape.sim import kernels
 from sandshape.sim.config import SandConfig
+from sandshape.sim.sim import kernel_params
 
 
 def relax(
@@ -17,8 +20,9 @@ def relax(
     """Let sand flow until no neighbour slope exceeds the angle of repose.
 
     Unstable pairs (4-neighbours steeper than ``c * tan(theta)``, diagonals steeper than
-    ``sqrt(2) * c * tan(theta)``, beyond ``config.relax_tol``) exchange sand until stable, over
-    at most ``config.relax_max_iter`` sweeps. Volume is conserved to float rounding, no height
+    ``sqrt(2) * c * tan(theta)``, beyond ``config.relax_tol``; ``theta`` the start angle) shed
+    sand until they lie at the angle of repose, over at most ``config.relax_max_iter`` sweeps
+    (a ``ConvergenceWarning`` says when the cap stopped an unsettled map). Volume is conserved to float rounding, no height
     becomes negative, and the box walls are closed.
 
     Parameters
@@ -51,13 +55,20 @@ def relax(
     batch = settled.reshape((-1, *settled.shape[-2:]))
     obstacle = np.ascontiguousarray(obstacle.reshape(batch.shape))
     sweeps = np.zeros(batch.shape[0], dtype=np.int64)
+    limits = kernel_params(config)[3:7]
     kernels.relax_batch(
-        batch,
-        obstacle,
-        float(config.max_step_orthogonal),
-        float(config.max_step_diagonal),
-        float(config.relax_tol),
-        int(config.relax_max_iter),
-        sweeps,
+        batch, obstacle, limits, float(config.relax_tol), int(config.relax_max_iter), sweeps
     )
+    capped = int(np.count_nonzero(sweeps > config.relax_max_iter))
+    if capped:
+        warnings.warn(
+            f"relax: {capped} of {sweeps.size} height maps did not settle within relax_max_iter"
+            f" = {config.relax_max_iter} sweeps; slopes above the angle of repose remain",
+            ConvergenceWarning,
+            stacklevel=2,
+        )
     return settled
+
+
+class ConvergenceWarning(RuntimeWarning):
+    """Settling stopped at ``relax_max_iter`` before every slope was stable."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from sandshape.errors import ConfigError
@@ -15,11 +17,28 @@ from sandshape.sim.state import SimState
 PARALLEL_MIN_BATCH = 128
 
 
-def whole_cells(length: float, cell_size: float) -> int:
-    """``length / cell_size`` when it is a whole number (to 1e-9), else 0."""
-    ratio = length / cell_size
-    nearest = round(ratio)
-    return int(nearest) if nearest >= 1 and abs(ratio - nearest) < 1e-9 else 0
+def kernel_params(config: SandConfig) -> np.ndarray:
+    """The kernels' parameter vector of ``config`` (see ``kernels.step_one``)."""
+    start, stop = config.start_slope, config.repose_slope
+    c = config.cell_size
+    root2 = np.sqrt(2.0)
+    return np.array(
+        [
+            config.tool_size[0],
+            config.tool_size[1],
+            c,
+            c * start,
+            root2 * c * start,
+            c * stop,
+            root2 * c * stop,
+            config.relax_tol,
+            config.relax_max_iter,
+            config.sub_step,
+            config.wedge_factor,
+            config.press_rim_fraction,
+        ],
+        dtype=np.float64,
+    )
 
 
 def validate_heights(heights: np.ndarray, config: SandConfig) -> None:
@@ -68,8 +87,14 @@ class SandSim:
     """
 
     def __init__(self, config: SandConfig = SandConfig(), batch_size: int = 1) -> None:
-        if int(batch_size) != batch_size or batch_size < 1:
-            raise ConfigError(f"batch_size must be a positive integer, got {batch_size}")
+        if not isinstance(config, SandConfig):
+            raise ConfigError(f"config must be a SandConfig, got {type(config).__name__}")
+        if (
+            isinstance(batch_size, bool)
+            or not isinstance(batch_size, numbers.Integral)
+            or batch_size < 1
+        ):
+            raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
         self._config = config
         self._batch_size = int(batch_size)
         rows, cols = config.grid_shape
@@ -87,19 +112,9 @@ class SandSim:
         self._touched = np.zeros(self._batch_size, dtype=np.int64)
         self._unconverged = np.zeros(self._batch_size, dtype=np.int64)
         self._compacted = np.zeros(self._batch_size, dtype=np.float64)
-        size_x, size_y = config.tool_size
-        self._kernel_params = (
-            float(size_x),
-            float(size_y),
-            whole_cells(size_x, config.cell_size),
-            whole_cells(size_y, config.cell_size),
-            float(config.cell_size),
-            float(config.max_step_orthogonal),
-            float(config.max_step_diagonal),
-            float(config.relax_tol),
-            int(config.relax_max_iter),
-            float(config.sweep_step),
-        )
+        self._kernel_params = kernel_params(config)
+        low, high = config.workspace
+        self._low, self._high = np.array(low), np.array(high)
         self._kernel = (
             kernels.step_parallel if self._batch_size >= PARALLEL_MIN_BATCH else kernels.step_serial
         )
@@ -130,8 +145,9 @@ class SandSim:
         return self._pos.copy()
 
     def tool_mask(self) -> np.ndarray:
-        """``(B, H, W)`` bool footprint: cells whose centres lie inside the tool's xy rectangle
-        (only the part inside the box; all False before the tool is placed)."""
+        """``(B, H, W)`` bool footprint: cells at least half under the tool's xy rectangle along
+        both axes (``sandshape.sim.footprint_mask``; only the part inside the box; all False
+        before the tool is placed)."""
         return self._footprint_mask(grow=0)
 
     def _footprint_mask(self, grow: int) -> np.ndarray:
@@ -274,8 +290,10 @@ class SandSim:
     def step(self, tool_pos: np.ndarray) -> None:
         """Move every tool to ``tool_pos`` (B, 3) [m], sweeping the sand on the way.
 
-        Positions outside the box are allowed (the tool only acts where its footprint overlaps
-        the box); ``z`` below the floor is clamped to 0.
+        Positions are clipped to ``config.workspace`` first (one box size around the box in x
+        and y, the floor to twice ``max_height`` in z): a tool further out cannot touch the sand,
+        and the clip bounds the number of sub-steps of any move. ``tool_pos`` reports the
+        clipped position.
         """
         target = np.asarray(tool_pos, dtype=np.float64)
         if target.shape != (self._batch_size, 3):
@@ -284,6 +302,7 @@ class SandSim:
             )
         if not np.isfinite(target).all():
             raise ConfigError("tool_pos must be finite")
+        target = np.clip(target, self._low, self._high)
         self._kernel(
             self._heights,
             self._obstacle,
@@ -296,8 +315,23 @@ class SandSim:
             self._placed,
             self._full_relax,
             self._touched,
-            *self._kernel_params,
+            self._unconverged,
+            self._compacted,
+            self._kernel_params,
         )
+
+    def unconverged(self) -> np.ndarray:
+        """``(B,)`` int: settlings stopped by ``config.relax_max_iter`` since the last reset.
+
+        Non-zero means some slope may still exceed the angle of repose (by more than
+        ``relax_tol``); raise ``relax_max_iter`` if it happens.
+        """
+        return self._unconverged.copy()
+
+    def compacted(self) -> np.ndarray:
+        """``(B,)`` volume [m^3] compacted away by presses since the last reset (0 unless
+        ``config.press_rim_fraction < 1``): ``volume()`` plus this is conserved."""
+        return self._compacted.copy()
 
     def volume(self) -> np.ndarray:
         """``(B,)`` sand volume of each box [m^3]."""
