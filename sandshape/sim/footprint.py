@@ -40,8 +40,13 @@ def coverage(x: float, y: float, config: SandConfig) -> np.ndarray:
     rows, cols = config.grid_shape
     c = config.cell_size
     half_x, half_y = config.tool_size[0] / 2, config.tool_size[1] / 2
-    edges_x = np.arange(cols + 1) * c
-    edges_y = np.arange(rows + 1) * c
-    fx = np.clip(np.minimum(x + half_x, edges_x[1:]) - np.maximum(x - half_x, edges_x[:-1]), 0, c)
-    fy = np.clip(np.minimum(y + half_y, edges_y[1:]) - np.maximum(y - half_y, edges_y[:-1]), 0, c)
-    return np.outer(fy, fx) / c**2
+    return np.outer(_axis(y - half_y, y + half_y, c, rows), _axis(x - half_x, x + half_x, c, cols))
+
+
+def _axis(lo: float, hi: float, cell: float, count: int) -> np.ndarray:
+    """Fraction of each cell of one axis under ``[lo, hi]``, snapped like the kernels."""
+    j = np.arange(count)
+    f = (np.minimum(hi, (j + 1) * cell) - np.maximum(lo, j * cell)) / cell
+    f[f < kernels.SNAP] = 0.0
+    f[f > 1.0 - kernels.SNAP] = 1.0
+    return f

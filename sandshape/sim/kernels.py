@@ -50,7 +50,7 @@ from numba import njit, prange
 INTERMEDIATE_TOL_FACTOR = 10.0
 # Coverage fractions this close to 0 or 1 are snapped there: tool edges that lie on cell edges
 # must not leave slivers of float rounding (1e-16 of a cell) that count as touching a cell.
-_SNAP = 1e-9
+SNAP = 1e-9
 
 
 def _compile(**options):
@@ -254,7 +254,7 @@ def axis_cover(lo, hi, cell, count):
     ma = b
     mb = a
     for j in range(a, b):
-        if cover_fraction(lo, hi, j, cell) >= 0.5 - _SNAP:
+        if cover_fraction(lo, hi, j, cell) >= 0.5 - SNAP:
             ma = min(ma, j)
             mb = max(mb, j + 1)
     if mb <= ma:
@@ -267,9 +267,9 @@ def axis_cover(lo, hi, cell, count):
 def cover_fraction(lo, hi, j, cell):
     """Fraction of cell ``j`` (``[j c, (j + 1) c]``) under ``[lo, hi]``, snapped to 0 and 1."""
     f = (min(hi, (j + 1) * cell) - max(lo, j * cell)) / cell
-    if f < _SNAP:
+    if f < SNAP:
         return 0.0
-    if f > 1.0 - _SNAP:
+    if f > 1.0 - SNAP:
         return 1.0
     return f
 

@@ -119,8 +119,11 @@ def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
     # even depth along the path: no row of holes separated by ridges (the first column, where
     # the tool was pressed in, takes sand back from the press rim)
     assert np.abs(np.diff(path[:, 1:], axis=1)).max() < 0.001
-    # sand was pushed aside and ahead: levees beside the trench, the berm beyond its end
-    assert heights[13, 8:19].min() > CONFIG.h0 and heights[18, 8:19].min() > CONFIG.h0
+    # sand was pushed aside and ahead: levees beside the trench (their crests two to three
+    # cells out, where the 30 degree walls of the 3 cm cut end), the berm beyond its end
+    for levee in (heights[11:14, 8:19], heights[17:20, 8:19]):
+        crest = levee.max(axis=0)
+        assert crest.min() > CONFIG.h0 and crest[4:].min() > CONFIG.h0 + 0.003
     assert heights[14:18, 23:26].max() > CONFIG.h0 + 0.005
     assert abs(heights.sum() * CONFIG.cell_size**2 - volume0) <= 1e-12 * volume0
 
@@ -226,7 +229,7 @@ def test_no_sand_ever_rises_into_the_tool():
         bottom = sim.tool_pos[:, 2, None, None]
         cover = np.stack([coverage(x, y, sim.config) for x, y, _ in sim.tool_pos])
         full = cover == 1.0
-        assert full.sum() >= 8 and np.all(mask[full])
+        assert full.sum() >= 8 and np.all(mask[full])  # >= 1 cell per box (2 cm tool)
         assert np.all((sim.heights <= bottom + 1e-12)[full])
 
 
