@@ -16,6 +16,10 @@ MAX_RELAX_ITER = 10**9
 # sizes: far enough that a clipped tool never touches the sand, near enough that a sweep from
 # one end of the workspace to the other takes a bounded number of sub-steps.
 WORKSPACE_MARGIN_BOXES = 1.0
+# Default settling tolerance, as an angle above the start angle [deg], and the looser one
+# between the sub-steps of a move (see ``SandConfig.transient_slope_tol``).
+SETTLE_TOL_DEG = 0.1
+TRANSIENT_TOL_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -56,8 +60,10 @@ class SandConfig:
         Share of the volume a downward press displaces that goes to the rim (default 1: sand
         is incompressible); the rest is compacted away (``SandSim.compacted()`` counts it),
         like the flow factor of Chrono's SCM terrain.
-    relax_tol : float
-        Height excess above the stable difference that still counts as stable [m].
+    relax_tol : float or None
+        Height excess above the stable difference that still counts as stable [m]; ``None``
+        (default) is the excess of a slope 0.1 deg steeper than the start angle over one cell
+        (2.3e-5 m on 1 cm cells at 30 deg), the same angle on any grid.
     relax_max_iter : int
         Cap on relaxation sweeps per settling; a settling stopped by it is counted
         (``SandSim.unconverged()``), never hidden.
@@ -80,7 +86,7 @@ class SandConfig:
     tool_size: tuple[float, float] = (0.02, 0.02)
     deposit_scale: float = 1.0
     press_rim_fraction: float = 1.0
-    relax_tol: float = 1e-5
+    relax_tol: float | None = None
     relax_max_iter: int = 2000
     sweep_step: float | None = None
 
@@ -143,8 +149,8 @@ class SandConfig:
             f"press_rim_fraction must lie in [0, 1], got {self.press_rim_fraction!r}",
         )
         yield (
-            _is_real(self.relax_tol) and 0 <= self.relax_tol < math.inf,
-            f"relax_tol must be a finite length >= 0 in metres, got {self.relax_tol!r}",
+            self.relax_tol is None or (_is_real(self.relax_tol) and 0 <= self.relax_tol < math.inf),
+            f"relax_tol must be None or a finite length >= 0 in metres, got {self.relax_tol!r}",
         )
         yield (
             _is_int(self.relax_max_iter) and 1 <= self.relax_max_iter <= MAX_RELAX_ITER,
@@ -168,6 +174,23 @@ class SandConfig:
         """``tan`` of the angle above which sand starts to flow (dimensionless)."""
         angle = self.repose_angle_deg if self.start_angle_deg is None else self.start_angle_deg
         return math.tan(math.radians(angle))
+
+    @property
+    def settle_tol(self) -> float:
+        """Height excess [m] that still counts as stable (``relax_tol``, or its default)."""
+        if self.relax_tol is not None:
+            return float(self.relax_tol)
+        return self.cell_size * _slope_excess(self.start_slope, SETTLE_TOL_DEG)
+
+    @property
+    def transient_slope_tol(self) -> float:
+        """Slope excess (dimensionless) tolerated between the sub-steps of one move.
+
+        While the tool pushes, the sand between sub-steps settles only to within
+        ``TRANSIENT_TOL_DEG`` of the start angle (a pile being bulldozed is not at rest);
+        every move ends settled to ``settle_tol``.
+        """
+        return _slope_excess(self.start_slope, TRANSIENT_TOL_DEG)
 
     @property
     def max_step_orthogonal(self) -> float:
@@ -206,6 +229,11 @@ class SandConfig:
         width, depth = self.box_size
         mx, my = WORKSPACE_MARGIN_BOXES * width, WORKSPACE_MARGIN_BOXES * depth
         return (-mx, -my, 0.0), (width + mx, depth + my, 2.0 * self.max_height)
+
+
+def _slope_excess(slope: float, degrees: float) -> float:
+    """How much steeper (in tan) a slope ``degrees`` above ``atan(slope)`` is."""
+    return math.tan(math.atan(slope) + math.radians(degrees)) - slope
 
 
 def _is_int(value) -> bool:

@@ -45,9 +45,6 @@ import math
 import numpy as np
 from numba import njit, prange
 
-# Settlings between the sub-steps of one move use this multiple of ``relax_tol``; the move's
-# last settling restores ``relax_tol`` everywhere (see ``step_one``).
-INTERMEDIATE_TOL_FACTOR = 10.0
 # Coverage fractions this close to 0 or 1 are snapped there: tool edges that lie on cell edges
 # must not leave slivers of float rounding (1e-16 of a cell) that count as touching a cell.
 SNAP = 1e-9
@@ -461,7 +458,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
     ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
-    max_iter, sub_step, wedge, rim_fraction). Returns the number of covered cells the tool
+    max_iter, sub_step, wedge, rim_fraction, loose_tol). Returns the number of covered cells the tool
     touches at the end (0: not in sand).
     """
     size_x = params[0]
@@ -529,7 +526,8 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     sy = py
     sz = pz
     # rectangle settled only to the loose tolerance during this step
-    loose = INTERMEDIATE_TOL_FACTOR * tol
+    loose = max(params[12], tol)
+    settle_every = max(1, int(round(cell / (dist / n_sub)))) if dist > 0.0 else 1
     u0 = rows
     u1 = 0
     v0 = cols
@@ -593,11 +591,12 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
         sx = x
         sy = y
         sz = z
-        if r0 < r1 and c0 < c1:
-            # between sub-steps a looser tolerance does (the berm sheds as the tool pushes);
-            # the last settling of the step sweeps every cell touched during it at ``tol``, so
-            # the step ends exactly as stable as ``tol`` says
-            last = k == n_sub
+        last = k == n_sub
+        if r0 < r1 and c0 < c1 and (last or k % settle_every == 0):
+            # between sub-steps the sand settles once per cell of travel, to a looser
+            # tolerance (the berm sheds as the tool pushes); the last settling of the step
+            # sweeps every cell touched during it at ``tol``, so the step ends exactly as stable
+            # as ``tol`` says
             if last:
                 r0 = min(r0, u0)
                 r1 = max(r1, u1)
@@ -620,7 +619,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
             r1 = 0
             c0 = cols
             c1 = 0
-        elif k == n_sub and u0 < u1 and v0 < v1:
+        elif last and u0 < u1 and v0 < v1:
             sweeps = relax_region(
                 hb, ob, down[b], up[b], delta[b], u0, u1, v0, v1,
                 params[3], params[4], params[5], params[6], tol, max_iter,

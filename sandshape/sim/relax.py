@@ -57,7 +57,7 @@ def relax(
     sweeps = np.zeros(batch.shape[0], dtype=np.int64)
     limits = kernel_params(config)[3:7]
     kernels.relax_batch(
-        batch, obstacle, limits, float(config.relax_tol), int(config.relax_max_iter), sweeps
+        batch, obstacle, limits, float(config.settle_tol), int(config.relax_max_iter), sweeps
     )
     capped = int(np.count_nonzero(sweeps > config.relax_max_iter))
     if capped:

@@ -31,11 +31,12 @@ def kernel_params(config: SandConfig) -> np.ndarray:
             root2 * c * start,
             c * stop,
             root2 * c * stop,
-            config.relax_tol,
+            config.settle_tol,
             config.relax_max_iter,
             config.sub_step,
             config.wedge_factor,
             config.press_rim_fraction,
+            config.cell_size * config.transient_slope_tol,
         ],
         dtype=np.float64,
     )
@@ -324,7 +325,7 @@ class SandSim:
         """``(B,)`` int: settlings stopped by ``config.relax_max_iter`` since the last reset.
 
         Non-zero means some slope may still exceed the angle of repose (by more than
-        ``relax_tol``); raise ``relax_max_iter`` if it happens.
+        ``settle_tol``); raise ``relax_max_iter`` if it happens.
         """
         return self._unconverged.copy()
 

@@ -6,6 +6,7 @@ from matplotlib.image import imread
 from typer.testing import CliRunner
 
 from sandshape.cli import app
+from sandshape.sim.config import SETTLE_TOL_DEG
 
 
 def test_demo_writes_a_png_and_reports_drift_and_slope(tmp_path):
@@ -15,7 +16,8 @@ def test_demo_writes_a_png_and_reports_drift_and_slope(tmp_path):
     assert f"wrote {out}" in result.output
     assert "volume drift" in result.output and "max slope" in result.output
     slope = float(result.output.split("max slope")[1].split("deg")[0])
-    assert 0.0 < slope <= 30.0 + 0.01  # walls at most at the angle of repose
+    # walls at most at the angle of repose, within the default settling tolerance
+    assert 0.0 < slope <= 30.0 + SETTLE_TOL_DEG + 0.01
     assert imread(out).shape[:2] == (800, 1100)
 
 

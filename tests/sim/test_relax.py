@@ -26,7 +26,7 @@ def test_random_spiky_field_settles_stable_with_same_volume(seed, config):
     assert settled is not heights and settled.shape == heights.shape
     assert abs(settled.sum() - heights.sum()) <= 1e-12 * heights.sum()
     assert settled.min() >= 0.0
-    assert slope_excess(settled, config) <= config.relax_tol + 1e-12
+    assert slope_excess(settled, config) <= config.settle_tol + 1e-12
     assert slope_excess(heights, config) > 0.01  # the input really was unstable
 
 
@@ -38,7 +38,7 @@ def test_single_column_collapses_into_a_cone(config):
     assert np.isclose(settled.sum(), 0.2)
     assert settled[10, 10] == settled.max() < 0.2
     assert np.allclose(settled, settled.T, atol=1e-12)  # synchronous sweeps: no drift
-    assert slope_excess(settled, config) <= config.relax_tol + 1e-12
+    assert slope_excess(settled, config) <= config.settle_tol + 1e-12
 
 
 def test_stable_field_is_left_unchanged(config):
@@ -57,7 +57,7 @@ def test_obstacle_cells_do_not_exchange(config):
     settled = relax(heights, obstacle, config)
     assert settled[4, 4] == 0.15
     assert np.isclose(settled.sum(), heights.sum(), rtol=1e-12, atol=0)
-    assert slope_excess(settled, config, obstacle) <= config.relax_tol + 1e-12
+    assert slope_excess(settled, config, obstacle) <= config.settle_tol + 1e-12
 
 
 def test_batched_input_equals_single_calls(config):

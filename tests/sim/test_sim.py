@@ -30,7 +30,7 @@ def test_random_trajectories_conserve_volume_stay_positive_and_stable(seed, conf
             assert heights.min() >= 0.0
             mask = sim.tool_mask()
             for b in range(batch):
-                assert slope_excess(heights[b], config, mask[b]) <= config.relax_tol + 1e-12
+                assert slope_excess(heights[b], config, mask[b]) <= config.settle_tol + 1e-12
     drift = np.abs(sim.volume() - volume0) / volume0
     assert drift.max() <= 1e-9
     assert np.abs(sim.heights - config.h0).max() > 0.01  # the tool really shaped the sand
@@ -95,7 +95,7 @@ def test_reset_with_unstable_heights_collapses_on_next_step(config):
     sim.reset(heights)
     assert np.array_equal(sim.heights[0], heights)  # taken as given
     sim.step(np.array([[0.25, 0.25, 0.15]]))  # far away, out of the sand
-    assert slope_excess(sim.heights[0], config) <= config.relax_tol + 1e-12
+    assert slope_excess(sim.heights[0], config) <= config.settle_tol + 1e-12
     assert np.isclose(sim.heights.sum(), heights.sum(), rtol=1e-12, atol=0)
 
 

@@ -11,7 +11,7 @@ from sim_checks import slope_excess
 from sandshape.sim import SandConfig, SandSim, coverage
 
 CONFIG = SandConfig()
-TOL = CONFIG.relax_tol + 1e-12
+TOL = CONFIG.settle_tol + 1e-12
 
 
 def place(sim: SandSim, x: float, y: float, z: float) -> None:
