@@ -122,7 +122,10 @@ class SandConfig:
         )
         yield (
             self.start_angle_deg is None
-            or (_is_real(self.start_angle_deg) and self.repose_angle_deg <= self.start_angle_deg < 90),
+            or (
+                _is_real(self.start_angle_deg)
+                and self.repose_angle_deg <= self.start_angle_deg < 90
+            ),
             f"start_angle_deg must be None or lie in [repose_angle_deg = {self.repose_angle_deg},"
             f" 90), got {self.start_angle_deg!r}",
         )

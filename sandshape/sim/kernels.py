@@ -454,7 +454,7 @@ def _hold(hb, ob, x, y, z, i0, i1, j0, j1):
 
 @_compile()
 def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, unconverged,
-             compacted, b, params):  # fmt: skip
+             compacted, displaced, b, params):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
     ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
@@ -507,6 +507,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     # share of the removed sand that reaches the band (the rest of a press is compacted)
     keep = 1.0 - (1.0 - rim_fraction) * (a_v if dist > 0.0 else 1.0)
     touched = 0
+    cut_volume = 0.0
     # pending relaxation: rectangle that may hold unstable pairs (empty: rows, 0, cols, 0)
     r0 = rows
     r1 = 0
@@ -562,6 +563,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
                 _cut(hb, sx, sy, sz, x, y, z, size_x, size_y, cell, first, True)
                 _spread(hb, wb, removed * keep, total, g0, g1, g2, g3)
                 compacted[b] += removed * (1.0 - keep) * cell * cell
+                cut_volume += removed * cell * cell
                 moved = True
                 # the receivers and the cut cells changed, grown by one for their pairs
                 ka, kb, _, _ = axis_cover(x - 0.5 * size_x, x + 0.5 * size_x, cell, cols)
@@ -633,26 +635,27 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     pos[b, 0] = tx
     pos[b, 1] = ty
     pos[b, 2] = tz
+    displaced[b] = cut_volume
     return touched
 
 
 @_compile()
 def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                unconverged, compacted, params):  # fmt: skip
+                unconverged, compacted, displaced, params):  # fmt: skip
     """``step_one`` for every box, one after the other (lowest overhead for small batches)."""
     for b in range(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params)  # fmt: skip
 
 
 @_compile(parallel=True)
 def step_parallel(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                  unconverged, compacted, params):  # fmt: skip
+                  unconverged, compacted, displaced, params):  # fmt: skip
     """``step_one`` for every box, boxes spread over the CPU threads (independent, so bitwise
     the same result as ``step_serial``)."""
     for b in prange(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params)  # fmt: skip
 
 
 def empty_footprints(batch_size: int) -> np.ndarray:

@@ -113,6 +113,7 @@ class SandSim:
         self._touched = np.zeros(self._batch_size, dtype=np.int64)
         self._unconverged = np.zeros(self._batch_size, dtype=np.int64)
         self._compacted = np.zeros(self._batch_size, dtype=np.float64)
+        self._displaced = np.zeros(self._batch_size, dtype=np.float64)
         self._kernel_params = kernel_params(config)
         low, high = config.workspace
         self._low, self._high = np.array(low), np.array(high)
@@ -233,6 +234,7 @@ class SandSim:
             "touched": self._touched,
             "unconverged": self._unconverged,
             "compacted": self._compacted,
+            "displaced": self._displaced,
         }
 
     # -- dynamics ------------------------------------------------------------------------
@@ -287,6 +289,7 @@ class SandSim:
         self._touched[index] = 0
         self._unconverged[index] = 0
         self._compacted[index] = 0.0
+        self._displaced[index] = 0.0
 
     def step(self, tool_pos: np.ndarray) -> None:
         """Move every tool to ``tool_pos`` (B, 3) [m], sweeping the sand on the way.
@@ -318,6 +321,7 @@ class SandSim:
             self._touched,
             self._unconverged,
             self._compacted,
+            self._displaced,
             self._kernel_params,
         )
 
@@ -328,6 +332,11 @@ class SandSim:
         ``settle_tol``); raise ``relax_max_iter`` if it happens.
         """
         return self._unconverged.copy()
+
+    def displaced(self) -> np.ndarray:
+        """``(B,)`` volume [m^3] the tool cut away during the last step (what it pushed, before
+        any settling): the swept area times the depth, summed over the sub-steps."""
+        return self._displaced.copy()
 
     def compacted(self) -> np.ndarray:
         """``(B,)`` volume [m^3] compacted away by presses since the last reset (0 unless

@@ -39,6 +39,8 @@ class SimState:
         Settlings stopped by the iteration cap since the last reset.
     compacted : (B,) float64
         Volume removed by press compaction since the last reset [m^3].
+    displaced : (B,) float64
+        Volume the tool cut during the last step [m^3].
     cell_size : float
         Cell edge of the grid these arrays belong to [m].
     """
@@ -52,6 +54,7 @@ class SimState:
     touched: np.ndarray
     unconverged: np.ndarray
     compacted: np.ndarray
+    displaced: np.ndarray
     cell_size: float
 
     def __post_init__(self) -> None:

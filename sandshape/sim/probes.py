@@ -1,0 +1,77 @@
+"""Probe experiments on the simulator: straight strokes and their trench measures (for tests,
+the validation benchmark and anyone checking the sand model)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sandshape.sim import SandConfig, SandSim
+
+
+@dataclass(frozen=True)
+class Trench:
+    """What a straight stroke left behind, after the tool was lifted out.
+
+    Attributes
+    ----------
+    heights : (H, W) array
+        Final heights [m].
+    depth : float
+        Mean depth [m] below ``h0`` along the middle of the path (3 cm off either end), within
+        a cell (or 2 mm, whichever is wider) of the centre line.
+    berm : float
+        Volume [m^3] above ``h0`` beyond the end of the path (more than 1 cm past the tool's
+        last centre).
+    removed : float
+        Net displaced volume [m^3]: the volume missing below ``h0``.
+    """
+
+    heights: np.ndarray
+    depth: float
+    berm: float
+    removed: float
+
+
+def box(cell: float, size: float = 0.48, **kwargs) -> SandConfig:
+    """A square box ``size`` metres wide on cells of ``cell`` metres."""
+    n = int(round(size / cell))
+    return SandConfig(grid_shape=(n, n), cell_size=cell, **kwargs)
+
+
+def stroke(
+    config: SandConfig,
+    depth: float,
+    direction: tuple[float, float] = (1.0, 0.0),
+    length: float = 0.16,
+    step: float = 0.04,
+) -> Trench:
+    """Press ``depth`` into the bed, plough ``length`` along ``direction`` through the box centre
+    in moves of ``step``, lift out; measure the trench."""
+    width, _ = config.box_size
+    u = np.asarray(direction, dtype=float)
+    u /= np.linalg.norm(u)
+    centre = np.array(config.box_size) / 2
+    start = centre - u * length / 2
+    z = config.h0 - depth
+    sim = SandSim(config, 1)
+    sim.step(np.array([[*start, config.h0 + 0.02]]))
+    sim.step(np.array([[*start, z]]))
+    moves = int(round(length / step))
+    for k in range(1, moves + 1):
+        sim.step(np.array([[*(start + u * length * k / moves), z]]))
+    sim.step(np.array([[*(start + u * length), config.h0 + 0.05]]))
+    heights = sim.heights[0].copy()
+    c = config.cell_size
+    ys, xs = (np.indices(heights.shape) + 0.5) * c
+    along = (xs - centre[0]) * u[0] + (ys - centre[1]) * u[1]
+    across = -(xs - centre[0]) * u[1] + (ys - centre[1]) * u[0]
+    middle = (np.abs(along) < length / 2 - 0.03) & (np.abs(across) <= max(c / 2, 0.002) + 1e-9)
+    beyond = along > length / 2 + 0.01
+    return Trench(
+        heights=heights,
+        depth=float(config.h0 - heights[middle].mean()),
+        berm=float(np.clip(heights - config.h0, 0, None)[beyond].sum() * c * c),
+        removed=float(np.clip(config.h0 - heights, 0, None).sum() * c * c),
+    )
