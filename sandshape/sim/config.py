@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 from sandshape.errors import ConfigError
 
-
 # Largest relaxation iteration cap accepted (the kernels count sweeps in 64-bit integers; a
 # settling that needs more than this is a bug to report, not a budget to grant).
 MAX_RELAX_ITER = 10**9

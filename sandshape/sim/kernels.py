@@ -458,8 +458,9 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
     ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
-    max_iter, sub_step, wedge, rim_fraction, loose_tol). Returns the number of covered cells the tool
-    touches at the end (0: not in sand).
+    max_iter, sub_step, wedge, rim_fraction, loose_tol). Writes the volume cut to
+    ``displaced[b]``; returns the number of covered cells the tool touches at the end (0: not
+    in sand).
     """
     size_x = params[0]
     size_y = params[1]
