@@ -21,6 +21,7 @@ from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.boustrophedon import BoustrophedonCell, decompose
 from sandshape.planners.follower import WaypointFollower, steps_to_follow
 from sandshape.sim.config import SandConfig
+from sandshape.sim.footprint import footprint_slices
 
 
 class ToolDepth(str, Enum):
@@ -105,15 +106,10 @@ class CoveragePlan:
 
 
 def footprint_cells(x: float, y: float, sand: SandConfig) -> tuple[slice, slice]:
-    """Rows and columns of the cells whose centres lie under a tool centred at ``(x, y)``."""
-    c = sand.cell_size
-    half_x, half_y = sand.tool_size[0] / 2, sand.tool_size[1] / 2
-    rows, cols = sand.grid_shape
-    r0 = max(int(np.ceil((y - half_y) / c - 0.5)), 0)
-    r1 = min(int(np.floor((y + half_y) / c - 0.5)), rows - 1)
-    c0 = max(int(np.ceil((x - half_x) / c - 0.5)), 0)
-    c1 = min(int(np.floor((x + half_x) / c - 0.5)), cols - 1)
-    return slice(r0, r1 + 1), slice(c0, c1 + 1)
+    """Rows and columns of the cells under a tool centred at ``(x, y)``: the simulator's own
+    footprint (``sandshape.sim.footprint_slices``, the cells ``tool_mask()`` shows), so the
+    plan and the sand agree on what the tool covers."""
+    return footprint_slices(x, y, sand)
 
 
 def footprint_shape(sand: SandConfig) -> tuple[int, int]:
