@@ -19,8 +19,12 @@ class Trench:
     heights : (H, W) array
         Final heights [m].
     depth : float
-        Mean depth [m] below ``h0`` along the middle of the path (3 cm off either end), within
-        a cell (or 2 mm, whichever is wider) of the centre line.
+        Centre-line depth [m]: mean depth below ``h0`` along the middle of the path (3 cm off
+        either end), within a cell (or 2 mm, whichever is wider) of the centre line. On cells
+        as wide as half the tool it is the mean over the path's width.
+    mean_depth : float
+        Mean depth [m] below ``h0`` over the tool's width along the middle of the path: the
+        same region on every grid, so the measure to compare across cell sizes.
     berm : float
         Volume [m^3] above ``h0`` beyond the end of the path (more than 1 cm past the tool's
         last centre).
@@ -30,6 +34,7 @@ class Trench:
 
     heights: np.ndarray
     depth: float
+    mean_depth: float
     berm: float
     removed: float
 
@@ -68,10 +73,12 @@ def stroke(
     along = (xs - centre[0]) * u[0] + (ys - centre[1]) * u[1]
     across = -(xs - centre[0]) * u[1] + (ys - centre[1]) * u[0]
     middle = (np.abs(along) < length / 2 - 0.03) & (np.abs(across) <= max(c / 2, 0.002) + 1e-9)
+    path = (np.abs(along) < length / 2 - 0.03) & (np.abs(across) < config.tool_size[1] / 2 - 1e-9)
     beyond = along > length / 2 + 0.01
     return Trench(
         heights=heights,
         depth=float(config.h0 - heights[middle].mean()),
+        mean_depth=float(config.h0 - heights[path].mean()),
         berm=float(np.clip(heights - config.h0, 0, None)[beyond].sum() * c * c),
         removed=float(np.clip(config.h0 - heights, 0, None).sum() * c * c),
     )
