@@ -23,6 +23,7 @@ import math
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -119,6 +120,7 @@ def main() -> None:
         t_fine, t_coarse = stroke(fine, d), stroke(coarse, d)
         x_ref, z_ref = reference_trench(d)
         ref_depth = -z_ref[0]
+        ref_mean = -z_ref[x_ref < TOOL / 2].mean()
         y, z = cross_section(t_fine.heights, fine)
         ax.plot(y * 1000, z * 1000, color=colour, label=f"{cut} mm cut (2.5 mm cells)")
         yc, zc = cross_section(t_coarse.heights, coarse)
@@ -127,10 +129,10 @@ def main() -> None:
         ax.plot(xs * 1000, np.concatenate([z_ref[::-1], z_ref]) * 1000, "--", color=colour, lw=1)
         rows.append(
             (
-                f"trench depth, {cut} mm cut",
-                f"{ref_depth * 1000:.1f} mm",
-                f"{t_fine.depth * 1000:.1f} mm",
-                f"{t_coarse.depth * 1000:.1f} mm",
+                f"trench {cut} mm cut: centre / mean over the tool width",
+                f"{ref_depth * 1000:.1f} / {ref_mean * 1000:.1f} mm",
+                f"{t_fine.depth * 1000:.1f} / {t_fine.mean_depth * 1000:.1f} mm",
+                f"- / {t_coarse.mean_depth * 1000:.1f} mm",
             )
         )
     ax.set(xlim=(-60, 60), xlabel="across the stroke [mm]", ylabel="height - h0 [mm]")
@@ -158,8 +160,7 @@ def main() -> None:
             (
                 f"pit after lifting ({cell * 1000:g} mm cells)",
                 "< 30 mm, walls at 30 deg",
-                f"{result['pit_depth'] * 1000:.1f} mm deep, "
-                f"{result['pit_volume'] * 1e6:.2f} cm^3",
+                f"{result['pit_depth'] * 1000:.1f} mm deep, {result['pit_volume'] * 1e6:.2f} cm^3",
                 "",
             )
         )
@@ -206,22 +207,34 @@ def main() -> None:
     cells = (0.01, 0.005, 0.0025)
     trenches = [stroke(box(cell), 0.025) for cell in cells]
     depth = np.array([t.depth for t in trenches]) * 1000
+    mean_depth = np.array([t.mean_depth for t in trenches]) * 1000
     berm = np.array([t.berm for t in trenches]) * 1e6
-    ax.plot(np.array(cells) * 1000, depth, "o-", label="trench depth [mm]")
+    ax.plot(np.array(cells) * 1000, depth, "o-", label="centre-line depth [mm]")
+    ax.plot(np.array(cells) * 1000, mean_depth, "^-", label="mean depth over the tool [mm]")
     ax.plot(np.array(cells) * 1000, berm, "s-", label="berm volume [cm^3]")
     ax.axhline(-reference_trench(0.025)[1][0] * 1000, color="C0", ls="--", lw=1,
                label="reference depth")  # fmt: skip
     ax.set(xlabel="cell size [mm]", xscale="log", title="25 mm stroke on three grids")
     ax.set_xticks([2.5, 5, 10], ["2.5", "5", "10"])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.legend(fontsize=7)
-    spread_depth = depth.max() / depth.min() - 1
+    spread_depth = mean_depth.max() / mean_depth.min() - 1
+    spread_centre = depth.max() / depth.min() - 1
     spread_berm = berm.max() / berm.min() - 1
     rows.append(
         (
-            "25 mm stroke: depth at 10 / 5 / 2.5 mm cells",
+            "25 mm stroke: mean depth at 10 / 5 / 2.5 mm cells",
             "agree within 15 %",
-            " / ".join(f"{v:.1f}" for v in depth) + f" mm (spread {100 * spread_depth:.0f} %)",
+            " / ".join(f"{v:.1f}" for v in mean_depth) + f" mm (spread {100 * spread_depth:.0f} %)",
             "",
+        )
+    )
+    rows.append(
+        (
+            "25 mm stroke: centre-line depth at 10 / 5 / 2.5 mm cells",
+            "agree within 15 %",
+            " / ".join(f"{v:.1f}" for v in depth) + f" mm (spread {100 * spread_centre:.0f} %)",
+            "1 cm cells do not resolve the centre of a 2 cm trench",
         )
     )
     rows.append(

@@ -529,7 +529,10 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     sz = pz
     # rectangle settled only to the loose tolerance during this step
     loose = max(params[12], tol)
-    settle_every = max(1, int(round(cell / (dist / n_sub)))) if dist > 0.0 else 1
+    # transient settles once per half tool width of travel (at least once per cell): the same
+    # distance on every grid
+    travel = max(cell, 0.5 * min(size_x, size_y))
+    settle_every = max(1, int(round(travel / (dist / n_sub)))) if dist > 0.0 else 1
     u0 = rows
     u1 = 0
     v0 = cols
@@ -596,7 +599,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
         sz = z
         last = k == n_sub
         if r0 < r1 and c0 < c1 and (last or k % settle_every == 0):
-            # between sub-steps the sand settles once per cell of travel, to a looser
+            # between sub-steps the sand settles once per ``travel``, to a looser
             # tolerance (the berm sheds as the tool pushes); the last settling of the step
             # sweeps every cell touched during it at ``tol``, so the step ends exactly as stable
             # as ``tol`` says
