@@ -42,27 +42,33 @@ def random_moves(
 
 def time_sandshape(
     config: SandConfig, batch: int, episodes: int, rng: np.random.Generator
-) -> tuple[float, float, float]:
-    """Env steps per second, share of steps with the tool in the sand, worst volume drift."""
+) -> tuple[float, float, float, float, int]:
+    """Env steps per second (wall clock and per CPU-second of this process, all threads), share
+    of episode ends with the tool in the sand, worst volume drift, unconverged settlings."""
     sim = SandSim(config, batch)
     sim.reset()
     for pos in random_moves(rng, batch, config):  # warm-up: compile the kernels
         sim.step(pos)
     elapsed = 0.0
+    cpu = 0.0
     in_sand = 0
     drift = 0.0
+    unconverged = 0
     for _ in range(episodes):
         sim.reset()
         volume0 = sim.volume()
         moves = random_moves(rng, batch, config)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for pos in moves:
             sim.step(pos)
         elapsed += time.perf_counter() - start
+        cpu += time.process_time() - start_cpu
+        unconverged += int(sim.unconverged().sum())
         # counted outside the timed loop: once per episode, the last step's contact only
         in_sand += int(sim.in_sand().sum())
         drift = max(drift, float(np.max(np.abs(sim.volume() - volume0) / volume0)))
-    return STEPS * batch * episodes / elapsed, in_sand / (batch * episodes), drift
+    steps = STEPS * batch * episodes
+    return steps / elapsed, steps / cpu, in_sand / (batch * episodes), drift, unconverged
 
 
 def time_reference(config: SandConfig, moves: np.ndarray) -> float:
@@ -92,16 +98,19 @@ def main() -> None:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
 
-    rate_b1, sand_b1, drift_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
+    rate_b1, cpu_b1, sand_b1, drift_b1, stuck_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
     print(
-        f"sandshape B=1:   {rate_b1:10.0f} env-steps/s  ({args.episodes_b1} episodes x {STEPS}"
-        f" steps; tool in sand at {100 * sand_b1:.0f}% of episode ends; volume drift"
-        f" {drift_b1:.1e})"
+        f"sandshape B=1:   {rate_b1:10.0f} env-steps/s  ({cpu_b1:.0f} per CPU-second;"
+        f" {args.episodes_b1} episodes x {STEPS} steps; tool in sand at {100 * sand_b1:.0f}% of"
+        f" episode ends; volume drift {drift_b1:.1e}; unconverged settlings {stuck_b1})"
     )
-    rate_b256, sand_b256, drift_b256 = time_sandshape(config, 256, args.episodes_b256, rng)
+    rate_b256, cpu_b256, _, drift_b256, stuck_b256 = time_sandshape(
+        config, 256, args.episodes_b256, rng
+    )
     print(
-        f"sandshape B=256: {rate_b256:10.0f} env-steps/s  ({args.episodes_b256} episodes x"
-        f" {STEPS} steps x 256 boxes; volume drift {drift_b256:.1e})"
+        f"sandshape B=256: {rate_b256:10.0f} env-steps/s  ({cpu_b256:.0f} per CPU-second;"
+        f" {args.episodes_b256} episodes x {STEPS} steps x 256 boxes; volume drift"
+        f" {drift_b256:.1e}; unconverged settlings {stuck_b256})"
     )
     rate_ref = time_reference(config, random_moves(rng, 1, config))
     print(f"reference 60x30: {rate_ref:10.1f} steps/s      (1 episode x {STEPS} steps, 1 box)")

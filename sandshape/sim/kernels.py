@@ -41,9 +41,15 @@ so it does not depend on the cell size.
 from __future__ import annotations
 
 import math
+import os
 
-import numpy as np
-from numba import njit, prange
+# OpenMP threads that busy-wait between parallel regions burn the cores other processes need
+# (and the next step's other thread): on a shared 2-core machine that costs a third of the
+# throughput of a batched step. Waiting passively changes no result; a user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
+from numba import njit, prange  # noqa: E402
 
 # Coverage fractions this close to 0 or 1 are snapped there: tool edges that lie on cell edges
 # must not leave slivers of float rounding (1e-16 of a cell) that count as touching a cell.
@@ -145,8 +151,11 @@ def relax_region(
     er1 = 0
     ec0 = cols
     ec1 = 0
+    lim_orth = start_orth + tol
+    lim_diag = start_diag + tol
     while r0 < r1 and c0 < c1:
-        # pass 1: count the unstable pairs of every cell; box of the cells involved
+        # pass 1: count the unstable pairs of every cell; box of the cells involved (most
+        # pairs are stable and leave after one comparison)
         nr0 = rows
         nr1 = -1
         nc0 = cols
@@ -157,18 +166,18 @@ def relax_region(
                     continue
                 hij = h[i, j]
                 for n in range(4):
-                    k, m, limit = _forward_pair(i, j, n, start_orth, start_diag)
-                    if k >= r1 or m < c0 or m >= c1 or obstacle[k, m]:
+                    k, m, limit = _forward_pair(i, j, n, lim_orth, lim_diag)
+                    if k >= r1 or m < c0 or m >= c1:
                         continue
                     d = hij - h[k, m]
-                    if d > limit + tol:
+                    if abs(d) <= limit or obstacle[k, m]:
+                        continue
+                    if d > 0.0:
                         down[i, j] += 1
                         up[k, m] += 1
-                    elif -d > limit + tol:
+                    else:
                         down[k, m] += 1
                         up[i, j] += 1
-                    else:
-                        continue
                     nr0 = min(nr0, i)
                     nr1 = max(nr1, k)
                     nc0 = min(nc0, j, m)
@@ -342,9 +351,12 @@ def _band_weight(i, j, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, reach, cell, size
     g = min(max((reach + 0.5 * cell - r) / cell, 0.0), 1.0)
     if g <= 0.0:
         return 0.0
-    free = 1.0 - cover_fraction(xl, xr, j, cell) * cover_fraction(yl, yr, i, cell)
-    if free <= 0.0:
-        return 0.0
+    free = 1.0
+    if r <= 0.5 * cell * 1.4142135623730951 + 1e-12 * cell:
+        # only cells that can overlap the tool have a covered share to leave out
+        free = 1.0 - cover_fraction(xl, xr, j, cell) * cover_fraction(yl, yr, i, cell)
+        if free <= 0.0:
+            return 0.0
     if r <= 0.0:
         # centre under the tool: the direction from the tool centre, scaled to its half sizes
         ox = (cx - x) / size_x
