@@ -193,6 +193,10 @@ class SandSim:
     def set_state(self, state: SimState) -> None:
         """Restore every box from ``state`` (copied in; ``state`` stays unchanged).
 
+        The state may come from a simulator with other material parameters on the same grid
+        (a perturbed model rolling out from the same sand, say); it then continues under this
+        simulator's parameters.
+
         Raises
         ------
         ConfigError
