@@ -61,10 +61,15 @@ class SandSim:
     the box corner, z above the floor).
 
     Each ``step`` sweeps every tool from its previous position to the new one in sub-steps of
-    at most ``config.sweep_step``. At each sub-step the sand above the tool bottom in the
-    footprint is pushed into the ring of cells around it (forward for horizontal motion, evenly
-    for pressing down) and the sand settles to the angle of repose; cells under the tool take
-    no part in settling while the tool is in them. Volume is conserved to float rounding.
+    at most ``config.sub_step`` (half a cell by default). At each sub-step the tool cuts the
+    sand above its bottom from the area it newly covers (area-weighted, to sub-cell
+    resolution; ``displaced()`` sums it per step) and spreads it over a band that reaches
+    ``deposit_scale * d * tan(45 deg + theta / 2)`` beyond the tool, ``d`` the cut depth:
+    evenly for a press, ahead of the tool for a stroke. The sand settles to the angle of repose
+    once per half tool width of travel (to within 1 deg) and fully (to ``settle_tol``) at the
+    end of every step; cells mostly under the tool take no part in settling while it is in the
+    sand. Volume is conserved to float rounding (less ``compacted()`` when presses compact).
+    Settlings cut short by ``relax_max_iter`` are counted in ``unconverged()``.
 
     Heights above ``config.max_height`` are rejected by ``reset``; ``step`` never clips (which
     would destroy sand). The limit cannot be reached from a valid bed by ploughing: a berm
