@@ -3,9 +3,10 @@
 Runs 40-step episodes of random tool moves (uniform increments of up to 4 cm per axis, the
 tool starting 2 cm above the sand over the central area, positions clipped to the box as an
 environment would) through ``SandSim`` at B = 1 and B = 256, and one 40-step episode of the same
-moves through the reference model (``../shared/bench/reference_model.py`` from the repository
-root, on its own 60 x 30 grid in mm, box-centred) in the same process. JIT compilation is
-excluded (a warm-up episode runs first).
+moves through the paper's released sand model (re-implemented in NumPy in
+``benchmarks/reference_model.py``, on its own 60 x 30 grid in mm, box-centred) in the same
+process. JIT compilation is excluded (a warm-up episode runs first). Timings are wall-clock;
+the machine's load average is printed with them.
 
 Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]``.
 The last line is ``ratio_b1=<x> ratio_b256=<y>``: sandshape env steps per second (one batched
@@ -15,7 +16,7 @@ step of B boxes counts as B steps) over the reference model's steps per second.
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import os
 import sys
 import time
 from pathlib import Path
@@ -27,7 +28,9 @@ from sandshape.sim.trajectories import random_tool_walk
 
 STEPS = 40
 MAX_INCREMENT = 0.04  # m per axis per step
-REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "bench" / "reference_model.py"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the yardstick beside this file
+
+from reference_model import ReferenceSandModel  # noqa: E402
 
 
 def random_moves(
@@ -39,41 +42,38 @@ def random_moves(
 
 def time_sandshape(
     config: SandConfig, batch: int, episodes: int, rng: np.random.Generator
-) -> tuple[float, float, float]:
-    """Env steps per second, share of steps with the tool in the sand, worst volume drift."""
+) -> tuple[float, float, float, float, int]:
+    """Env steps per second (wall clock and per CPU-second of this process, all threads), share
+    of episode ends with the tool in the sand, worst volume drift, unconverged settlings."""
     sim = SandSim(config, batch)
     sim.reset()
     for pos in random_moves(rng, batch, config):  # warm-up: compile the kernels
         sim.step(pos)
     elapsed = 0.0
+    cpu = 0.0
     in_sand = 0
     drift = 0.0
+    unconverged = 0
     for _ in range(episodes):
         sim.reset()
         volume0 = sim.volume()
         moves = random_moves(rng, batch, config)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         for pos in moves:
             sim.step(pos)
         elapsed += time.perf_counter() - start
+        cpu += time.process_time() - start_cpu
+        unconverged += int(sim.unconverged().sum())
         # counted outside the timed loop: once per episode, the last step's contact only
         in_sand += int(sim.in_sand().sum())
         drift = max(drift, float(np.max(np.abs(sim.volume() - volume0) / volume0)))
-    return STEPS * batch * episodes / elapsed, in_sand / (batch * episodes), drift
-
-
-def load_reference():
-    spec = importlib.util.spec_from_file_location("reference_model", REFERENCE.resolve())
-    if spec is None or spec.loader is None or not REFERENCE.exists():
-        sys.exit(f"reference model not found at {REFERENCE.resolve()}")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.ReferenceSandModel
+    steps = STEPS * batch * episodes
+    return steps / elapsed, steps / cpu, in_sand / (batch * episodes), drift, unconverged
 
 
 def time_reference(config: SandConfig, moves: np.ndarray) -> float:
     """Steps per second of the reference model on the same moves (one box)."""
-    model = load_reference()()
+    model = ReferenceSandModel()
     width, depth = config.box_size
     # box corner [m] -> box centre [mm]
     x_mm = (moves[:, 0, 0] - width / 2) * 1000.0
@@ -95,17 +95,22 @@ def main() -> None:
     args = parser.parse_args()
     config = SandConfig()
     rng = np.random.default_rng(args.seed)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
 
-    rate_b1, sand_b1, drift_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
+    rate_b1, cpu_b1, sand_b1, drift_b1, stuck_b1 = time_sandshape(config, 1, args.episodes_b1, rng)
     print(
-        f"sandshape B=1:   {rate_b1:10.0f} env-steps/s  ({args.episodes_b1} episodes x {STEPS}"
-        f" steps; tool in sand at {100 * sand_b1:.0f}% of episode ends; volume drift"
-        f" {drift_b1:.1e})"
+        f"sandshape B=1:   {rate_b1:10.0f} env-steps/s  ({cpu_b1:.0f} per CPU-second;"
+        f" {args.episodes_b1} episodes x {STEPS} steps; tool in sand at {100 * sand_b1:.0f}% of"
+        f" episode ends; volume drift {drift_b1:.1e}; unconverged settlings {stuck_b1})"
     )
-    rate_b256, sand_b256, drift_b256 = time_sandshape(config, 256, args.episodes_b256, rng)
+    rate_b256, cpu_b256, _, drift_b256, stuck_b256 = time_sandshape(
+        config, 256, args.episodes_b256, rng
+    )
     print(
-        f"sandshape B=256: {rate_b256:10.0f} env-steps/s  ({args.episodes_b256} episodes x"
-        f" {STEPS} steps x 256 boxes; volume drift {drift_b256:.1e})"
+        f"sandshape B=256: {rate_b256:10.0f} env-steps/s  ({cpu_b256:.0f} per CPU-second;"
+        f" {args.episodes_b256} episodes x {STEPS} steps x 256 boxes; volume drift"
+        f" {drift_b256:.1e}; unconverged settlings {stuck_b256})"
     )
     rate_ref = time_reference(config, random_moves(rng, 1, config))
     print(f"reference 60x30: {rate_ref:10.1f} steps/s      (1 episode x {STEPS} steps, 1 box)")

@@ -228,7 +228,7 @@ def test_tiny_goal_grid_error_says_what_the_user_did(tmp_path):
 
     Goal(heights, 0.01, 0.06).save(path)
     result = runner.invoke(app, ["plan", str(path)])
-    _fails_in_one_line(result, "the goal's grid (3 x 3 cells of 10 mm")
+    _fails_in_one_line(result, "grid of 3 x 3 cells of 10 mm")
 
 
 def test_goals_check_exit_codes(tmp_path, goal_npy):

@@ -82,7 +82,7 @@ def goal_box_configs(path, goals):
     except ConfigError as err:
         default = EnvConfig()
         raise ConfigError(
-            f"{path}: the goal's grid ({size}, a {box} box) is not a box sandshape can simulate"
+            f"{path}: the goal's grid of {size} (a {box} box) is not a box sandshape can simulate"
             f" and plan in; use the default grid of {default.sand.grid_shape[0]} x "
             f"{default.sand.grid_shape[1]} cells of {default.sand.cell_size * 1e3:g} mm "
             f"(detail: {err})"

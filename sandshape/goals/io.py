@@ -355,12 +355,6 @@ def _impossible_grid(path: Path, grid, cell_size: float, h0: float, err: Excepti
         f"{path}: the file's grid of {grid[0]} x {grid[1]} cells of {cell_size * 1e3:g} mm "
         f"(h0 = {h0 * 1e3:g} mm)"
     )
-    sweep = SandConfig.__dataclass_fields__["sweep_step"].default
-    if 0 < cell_size < 2 * sweep:
-        return (
-            f"{what} has cells smaller than the simulator's {2 * sweep * 1e3:g} mm minimum "
-            f"(the tool sweeps in {sweep * 1e3:g} mm sub-steps, at most half a cell)"
-        )
     return f"{what} is not a box the simulator can use ({err})"
 
 

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from sandshape.errors import ConfigError
 from sandshape.sim import kernels
 from sandshape.sim.config import SandConfig
+from sandshape.sim.state import SimState
 
 # Batches at least this large run the kernel on all CPU threads; smaller ones run serially:
 # a parallel region waits for its slowest thread, and on a busy machine (other processes on
@@ -14,11 +17,29 @@ from sandshape.sim.config import SandConfig
 PARALLEL_MIN_BATCH = 128
 
 
-def whole_cells(length: float, cell_size: float) -> int:
-    """``length / cell_size`` when it is a whole number (to 1e-9), else 0."""
-    ratio = length / cell_size
-    nearest = round(ratio)
-    return int(nearest) if nearest >= 1 and abs(ratio - nearest) < 1e-9 else 0
+def kernel_params(config: SandConfig) -> np.ndarray:
+    """The kernels' parameter vector of ``config`` (see ``kernels.step_one``)."""
+    start, stop = config.start_slope, config.repose_slope
+    c = config.cell_size
+    root2 = np.sqrt(2.0)
+    return np.array(
+        [
+            config.tool_size[0],
+            config.tool_size[1],
+            c,
+            c * start,
+            root2 * c * start,
+            c * stop,
+            root2 * c * stop,
+            config.settle_tol,
+            config.relax_max_iter,
+            config.sub_step,
+            config.wedge_factor,
+            config.press_rim_fraction,
+            config.cell_size * config.transient_slope_tol,
+        ],
+        dtype=np.float64,
+    )
 
 
 def validate_heights(heights: np.ndarray, config: SandConfig) -> None:
@@ -40,10 +61,15 @@ class SandSim:
     the box corner, z above the floor).
 
     Each ``step`` sweeps every tool from its previous position to the new one in sub-steps of
-    at most ``config.sweep_step``. At each sub-step the sand above the tool bottom in the
-    footprint is pushed into the ring of cells around it (forward for horizontal motion, evenly
-    for pressing down) and the sand settles to the angle of repose; cells under the tool take
-    no part in settling while the tool is in them. Volume is conserved to float rounding.
+    at most ``config.sub_step`` (half a cell by default). At each sub-step the tool cuts the
+    sand above its bottom from the area it newly covers (area-weighted, to sub-cell
+    resolution; ``displaced()`` sums it per step) and spreads it over a band that reaches
+    ``deposit_scale * d * tan(45 deg + theta / 2)`` beyond the tool, ``d`` the cut depth:
+    evenly for a press, ahead of the tool for a stroke. The sand settles to the angle of repose
+    once per half tool width of travel (to within 1 deg) and fully (to ``settle_tol``) at the
+    end of every step; cells mostly under the tool take no part in settling while it is in the
+    sand. Volume is conserved to float rounding (less ``compacted()`` when presses compact).
+    Settlings cut short by ``relax_max_iter`` are counted in ``unconverged()``.
 
     Heights above ``config.max_height`` are rejected by ``reset``; ``step`` never clips (which
     would destroy sand). The limit cannot be reached from a valid bed by ploughing: a berm
@@ -67,8 +93,14 @@ class SandSim:
     """
 
     def __init__(self, config: SandConfig = SandConfig(), batch_size: int = 1) -> None:
-        if int(batch_size) != batch_size or batch_size < 1:
-            raise ConfigError(f"batch_size must be a positive integer, got {batch_size}")
+        if not isinstance(config, SandConfig):
+            raise ConfigError(f"config must be a SandConfig, got {type(config).__name__}")
+        if (
+            isinstance(batch_size, bool)
+            or not isinstance(batch_size, numbers.Integral)
+            or batch_size < 1
+        ):
+            raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
         self._config = config
         self._batch_size = int(batch_size)
         rows, cols = config.grid_shape
@@ -84,19 +116,12 @@ class SandSim:
         self._placed = np.zeros(self._batch_size, dtype=np.bool_)
         self._full_relax = np.zeros(self._batch_size, dtype=np.bool_)
         self._touched = np.zeros(self._batch_size, dtype=np.int64)
-        size_x, size_y = config.tool_size
-        self._kernel_params = (
-            float(size_x),
-            float(size_y),
-            whole_cells(size_x, config.cell_size),
-            whole_cells(size_y, config.cell_size),
-            float(config.cell_size),
-            float(config.max_step_orthogonal),
-            float(config.max_step_diagonal),
-            float(config.relax_tol),
-            int(config.relax_max_iter),
-            float(config.sweep_step),
-        )
+        self._unconverged = np.zeros(self._batch_size, dtype=np.int64)
+        self._compacted = np.zeros(self._batch_size, dtype=np.float64)
+        self._displaced = np.zeros(self._batch_size, dtype=np.float64)
+        self._kernel_params = kernel_params(config)
+        low, high = config.workspace
+        self._low, self._high = np.array(low), np.array(high)
         self._kernel = (
             kernels.step_parallel if self._batch_size >= PARALLEL_MIN_BATCH else kernels.step_serial
         )
@@ -127,8 +152,9 @@ class SandSim:
         return self._pos.copy()
 
     def tool_mask(self) -> np.ndarray:
-        """``(B, H, W)`` bool footprint: cells whose centres lie inside the tool's xy rectangle
-        (only the part inside the box; all False before the tool is placed)."""
+        """``(B, H, W)`` bool footprint: cells at least half under the tool's xy rectangle along
+        both axes (``sandshape.sim.footprint_mask``; only the part inside the box; all False
+        before the tool is placed)."""
         return self._footprint_mask(grow=0)
 
     def _footprint_mask(self, grow: int) -> np.ndarray:
@@ -159,6 +185,66 @@ class SandSim:
         placed = (fp[:, 1] > fp[:, 0]) & (fp[:, 3] > fp[:, 2])
         surface = np.where(around, self._heights, -np.inf).max(axis=(1, 2))
         return self.in_sand() | (placed & (self._pos[:, 2] < surface))
+
+    def get_state(self) -> SimState:
+        """An exact copy of every box's state (heights, tool and the kernels' bookkeeping).
+
+        Cheap (a few array copies). ``set_state`` of it, on this or another simulator of the
+        same grid and batch size, continues bit for bit as this one would.
+        """
+        arrays = {name: array.copy() for name, array in self._state_arrays().items()}
+        return SimState(**arrays, cell_size=float(self._config.cell_size))
+
+    def set_state(self, state: SimState) -> None:
+        """Restore every box from ``state`` (copied in; ``state`` stays unchanged).
+
+        The state may come from a simulator with other material parameters on the same grid
+        (a perturbed model rolling out from the same sand, say); it then continues under this
+        simulator's parameters.
+
+        Raises
+        ------
+        ConfigError
+            If ``state`` is no ``SimState``, or its batch size or grid differs from this
+            simulator's.
+        """
+        if not isinstance(state, SimState):
+            raise ConfigError(f"set_state needs a SimState, got {type(state).__name__}")
+        if state.batch_size != self._batch_size:
+            raise ConfigError(
+                f"state has batch size {state.batch_size}, this simulator {self._batch_size}"
+                " (use state.select(...) to pick or replicate boxes)"
+            )
+        grid = tuple(int(n) for n in self._config.grid_shape)
+        if state.grid_shape != grid or state.cell_size != self._config.cell_size:
+            raise ConfigError(
+                f"state grid {state.grid_shape} x {state.cell_size} m differs from this "
+                f"simulator's {grid} x {self._config.cell_size} m"
+            )
+        for name, target in self._state_arrays().items():
+            given = getattr(state, name)
+            if given.shape != target.shape or given.dtype != target.dtype:
+                raise ConfigError(
+                    f"state.{name} has shape {given.shape} and dtype {given.dtype}, expected "
+                    f"{target.shape} and {target.dtype}"
+                )
+        for name, target in self._state_arrays().items():
+            np.copyto(target, getattr(state, name))
+
+    def _state_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays that make up the state, by ``SimState`` field name."""
+        return {
+            "heights": self._heights,
+            "tool_pos": self._pos,
+            "obstacle": self._obstacle,
+            "footprint": self._footprints,
+            "placed": self._placed,
+            "pending_relax": self._full_relax,
+            "touched": self._touched,
+            "unconverged": self._unconverged,
+            "compacted": self._compacted,
+            "displaced": self._displaced,
+        }
 
     # -- dynamics ------------------------------------------------------------------------
     def reset(
@@ -210,12 +296,17 @@ class SandSim:
         self._footprints[index] = 0
         self._placed[index] = False
         self._touched[index] = 0
+        self._unconverged[index] = 0
+        self._compacted[index] = 0.0
+        self._displaced[index] = 0.0
 
     def step(self, tool_pos: np.ndarray) -> None:
         """Move every tool to ``tool_pos`` (B, 3) [m], sweeping the sand on the way.
 
-        Positions outside the box are allowed (the tool only acts where its footprint overlaps
-        the box); ``z`` below the floor is clamped to 0.
+        Positions are clipped to ``config.workspace`` first (one box size around the box in x
+        and y, the floor to twice ``max_height`` in z): a tool further out cannot touch the sand,
+        and the clip bounds the number of sub-steps of any move. ``tool_pos`` reports the
+        clipped position.
         """
         target = np.asarray(tool_pos, dtype=np.float64)
         if target.shape != (self._batch_size, 3):
@@ -224,6 +315,7 @@ class SandSim:
             )
         if not np.isfinite(target).all():
             raise ConfigError("tool_pos must be finite")
+        target = np.clip(target, self._low, self._high)
         self._kernel(
             self._heights,
             self._obstacle,
@@ -236,8 +328,29 @@ class SandSim:
             self._placed,
             self._full_relax,
             self._touched,
-            *self._kernel_params,
+            self._unconverged,
+            self._compacted,
+            self._displaced,
+            self._kernel_params,
         )
+
+    def unconverged(self) -> np.ndarray:
+        """``(B,)`` int: settlings stopped by ``config.relax_max_iter`` since the last reset.
+
+        Non-zero means some slope may still exceed the angle of repose (by more than
+        ``settle_tol``); raise ``relax_max_iter`` if it happens.
+        """
+        return self._unconverged.copy()
+
+    def displaced(self) -> np.ndarray:
+        """``(B,)`` volume [m^3] the tool cut away during the last step (what it pushed, before
+        any settling): the swept area times the depth, summed over the sub-steps."""
+        return self._displaced.copy()
+
+    def compacted(self) -> np.ndarray:
+        """``(B,)`` volume [m^3] compacted away by presses since the last reset (0 unless
+        ``config.press_rim_fraction < 1``): ``volume()`` plus this is conserved."""
+        return self._compacted.copy()
 
     def volume(self) -> np.ndarray:
         """``(B,)`` sand volume of each box [m^3]."""
