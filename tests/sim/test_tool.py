@@ -32,12 +32,19 @@ def expected_mask(x: float, y: float, config: SandConfig) -> np.ndarray:
 @settings(max_examples=200, deadline=None)
 @given(x=st.floats(0.01, 0.31), y=st.floats(0.01, 0.31))
 def test_two_cm_tool_covers_exactly_two_by_two_cells(x, y):
+    """2 x 2 cells, but 3 along an axis where the tool is centred on a cell (the half-covered
+    cells on both sides then tie at exactly one half, and ties count)."""
     sim = SandSim(CONFIG, 1)
     place(sim, x, y, 0.15)
     mask = sim.tool_mask()[0]
     rows, cols = np.nonzero(mask)
-    assert mask.sum() == 4
-    assert np.ptp(rows) == 1 and np.ptp(cols) == 1
+
+    def cells_along(coordinate: float) -> int:
+        offset = coordinate / CONFIG.cell_size % 1.0
+        return 3 if abs(offset - 0.5) < 1e-9 else 2
+
+    assert np.ptp(rows) + 1 == cells_along(y) and np.ptp(cols) + 1 == cells_along(x)
+    assert mask.sum() == cells_along(x) * cells_along(y)
     centres_x = (cols + 0.5) * CONFIG.cell_size
     centres_y = (rows + 0.5) * CONFIG.cell_size
     assert np.all(np.abs(centres_x - x) <= 0.01 + 1e-12)
