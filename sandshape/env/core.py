@@ -37,7 +37,8 @@ class ShapingCore:
     batch_size : int
         Number of boxes B.
     height_source : HeightSource, optional
-        What the agent observes; default built from ``config.height_source``.
+        What the agent observes; default built from ``config.height_source``, given the
+        embodiment's ``occluders`` method (if it has one) as ``robot_geometry``.
     embodiment : Embodiment, optional
         What moves the tools; default built from ``config.robot``.
     """
@@ -52,8 +53,12 @@ class ShapingCore:
         self.config = config
         self.batch_size = batch_size
         self.sim = SandSim(config.sand, batch_size=batch_size)
-        self.height_source = height_source or make_height_source(config, batch_size)
         self.embodiment = embodiment or make_embodiment(config, batch_size)
+        # An embodiment with a body (an arm) hands its shapes to the height source, so that a
+        # camera sees it occlude the sand; a callable, so env imports neither robot nor sensor.
+        self.height_source = height_source or make_height_source(
+            config, batch_size, robot_geometry=getattr(self.embodiment, "occluders", None)
+        )
         rows, cols = config.sand.grid_shape
         shape = (batch_size, rows, cols)
         self.goal = np.full(shape, config.sand.h0)

@@ -6,6 +6,10 @@ the tools - stepping the simulator itself, possibly in several sub-ticks - and r
 they actually are. The default :class:`KinematicEmbodiment` goes exactly to the command; an arm
 model tracks it with its own dynamics. Embodiments are built as ``Cls(env_config, batch_size)``
 from the name in ``EnvConfig.robot`` (see :data:`EMBODIMENTS`).
+
+An embodiment with a body that a camera sees (an arm) may also define ``occluders(sim)``,
+returning its shapes besides the tool in the box frame (``sandshape.perception.occluders.
+Occluders``); ``ShapingCore`` hands that method to the height source as ``robot_geometry``.
 """
 
 from __future__ import annotations

@@ -1,14 +1,17 @@
 """Where the observed height map comes from: the simulator's own heights, or a sensor model.
 
 A height source is built per batch as ``Cls(env_config, batch_size)`` from the name in
-``EnvConfig.height_source`` (see :data:`HEIGHT_SOURCES`). The env, the VecEnv and the
+``EnvConfig.height_source`` (see :data:`HEIGHT_SOURCES`); a class whose constructor takes a
+``robot_geometry`` keyword also gets the embodiment's robot shapes (see
+:func:`make_height_source`). The env, the VecEnv and the
 evaluation harness reset it with one generator per restarted episode, derived from the
 episode's seed, so a noisy sensor gives the same noise to every method of a paired evaluation.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import inspect
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
@@ -70,6 +73,18 @@ def register_height_source(name: str, entry_point: str, *, overwrite: bool = Fal
     HEIGHT_SOURCES.register(name, entry_point, overwrite=overwrite)
 
 
-def make_height_source(config: EnvConfig, batch_size: int) -> HeightSource:
-    """The height source named by ``config.height_source`` for ``batch_size`` boxes."""
-    return HEIGHT_SOURCES.load(config.height_source)(config, batch_size)
+def make_height_source(
+    config: EnvConfig, batch_size: int, robot_geometry: Callable | None = None
+) -> HeightSource:
+    """The height source named by ``config.height_source`` for ``batch_size`` boxes.
+
+    ``robot_geometry`` (``sim -> shapes`` of the robot besides the tool, from an embodiment
+    with a body, e.g. :meth:`UR5eEmbodiment.occluders
+    <sandshape.robot.embodiment.UR5eEmbodiment.occluders>`) is passed on as a keyword when
+    given, so a sensor can see the arm; sources that take no such keyword are built without
+    it (they do not look at the robot).
+    """
+    cls = HEIGHT_SOURCES.load(config.height_source)
+    if robot_geometry is not None and "robot_geometry" in inspect.signature(cls).parameters:
+        return cls(config, batch_size, robot_geometry=robot_geometry)
+    return cls(config, batch_size)

@@ -114,6 +114,12 @@ class Rollout:
     """``(B, T)`` bool, tool immersed in the sand after each step."""
     horizon: np.ndarray
     """``(B,)`` episode lengths [steps]."""
+    tool: np.ndarray
+    """``(B, T + 1, 3)`` tool positions at the start and after each step [m]; past an
+    episode's length, where its idle tool rests."""
+    tracking_error: np.ndarray
+    """``(B,)`` mean over each episode's steps of the embodiment's ``tracking_error_m`` [m];
+    0 where it reports none (the kinematic tool)."""
 
 
 def rollout(
@@ -122,7 +128,8 @@ def rollout(
     sensor_rngs: Sequence[np.random.Generator] | None = None,
     height_source: HeightSource | None = None,
 ) -> Rollout:
-    """Run a strategy on a batch of episodes: start, reset, act until each horizon.
+    """Run a strategy on a batch of episodes: start, reset, act until each horizon, or until
+    the strategy reports the episode :meth:`~sandshape.planners.base.Strategy.finished`.
 
     Parameters
     ----------
@@ -140,18 +147,30 @@ def rollout(
     core = ShapingCore(env_config, batch.size, height_source)
     obs = core.reset(batch.goals, batch.ee_start, rngs=sensor_rngs)
     strategy.reset(batch, obs)
-    horizon = np.asarray(strategy.horizon, dtype=np.int64)
+    horizon = np.array(strategy.horizon, dtype=np.int64)
     longest = int(horizon.max(initial=0))
     in_sand = np.zeros((batch.size, longest), dtype=bool)
+    tool = np.empty((batch.size, longest + 1, 3))
+    tool[:, 0] = core.ee_pos
+    tracking = np.zeros(batch.size)
     final = core.sim.heights.copy()
     for t in range(longest):
         actions = strategy.act(obs)
+        done = np.asarray(strategy.finished(), dtype=bool) & (horizon > t)
+        horizon[done] = t  # completed before this step: its heights now are its final ones
+        final[done] = core.sim.heights[done]
+        if (horizon <= t).all():
+            break
         actions[t >= horizon] = 0.0
         obs, _, _, info = core.step(actions)
         in_sand[:, t] = info["immersed"]
+        tool[:, t + 1] = core.ee_pos
+        tracking += np.where(t < horizon, info.get("tracking_error_m", 0.0), 0.0)
         ending = horizon == t + 1
         final[ending] = core.sim.heights[ending]
-    return Rollout(final, in_sand, horizon)
+    last = int(horizon.max(initial=0))
+    tracking /= np.maximum(horizon, 1)
+    return Rollout(final, in_sand[:, :last], horizon, tool[:, : last + 1], tracking)
 
 
 def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarray]:
@@ -166,6 +185,7 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
         "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
         "steps": result.horizon,
         "d_hat_mm": shaping_distance(batch.goals, result.final, h0),
+        "tracking_error_mm": result.tracking_error * 1000.0,
     }
 
 

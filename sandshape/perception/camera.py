@@ -135,9 +135,10 @@ class Camera:
 
     @classmethod
     def default(cls, sand: SandConfig, config: CameraConfig = CameraConfig()) -> Camera:
-        """The camera of ``config`` beside the box of ``sand``, aimed at the sand's centre."""
+        """The camera of ``config`` beside the box of ``sand`` (outside its ``y = L`` edge, the
+        side away from the arm), aimed at the sand's centre."""
         box_x, box_y = sand.box_size
-        position = (box_x / 2.0, -config.standoff, sand.h0 + config.height_above_sand)
+        position = (box_x / 2.0, box_y + config.standoff, sand.h0 + config.height_above_sand)
         target = (box_x / 2.0, box_y / 2.0, sand.h0)
         width, height = config.image_size
         return cls(
@@ -146,6 +147,12 @@ class Camera:
             config.near,
             config.far,
         )
+
+    @property
+    def vfov_deg(self) -> float:
+        """Vertical field of view [deg] (image height over the focal length, as ``from_fov``)."""
+        k = self.intrinsics
+        return math.degrees(2.0 * math.atan((k.height / 2.0) / k.fy))
 
     def world_rays(self) -> np.ndarray:
         """``(height * width, 3)`` box-frame ray directions, unit component along the axis."""

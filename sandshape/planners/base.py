@@ -46,8 +46,9 @@ class Strategy(ABC):
     """A method that shapes sand: B-CPP, RAND, an RL policy, or a future planner.
 
     The harness calls :meth:`start_positions`, resets the environment there, calls
-    :meth:`reset` with the first observation, then :meth:`act` every step for
-    ``horizon[b]`` steps of episode ``b``.
+    :meth:`reset` with the first observation, then :meth:`act` every step for at most
+    ``horizon[b]`` steps of episode ``b``; after each :meth:`act` it ends the episodes that
+    :meth:`finished` reports (their length is the steps taken before that call).
 
     A strategy the harness builds by name (see :mod:`sandshape.evaluate.methods`) sets the
     class attribute ``config_class`` to a frozen dataclass whose fields all have defaults and
@@ -72,3 +73,9 @@ class Strategy(ABC):
     @abstractmethod
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Actions ``(B, 3)`` in [-1, 1] for the batched observation ``obs``."""
+
+    def finished(self) -> np.ndarray:
+        """``(B,)`` bool: episodes the strategy has completed before their horizon, as judged
+        by the latest :meth:`act` (whose actions for them are then not applied). By default
+        none: every episode runs its whole ``horizon``."""
+        return np.zeros(len(self.horizon), dtype=bool)

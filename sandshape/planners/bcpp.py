@@ -17,6 +17,7 @@ import numpy as np
 from scipy import ndimage
 
 from sandshape.env.config import EnvConfig
+from sandshape.errors import ConfigError
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.boustrophedon import BoustrophedonCell, decompose
 from sandshape.planners.follower import WaypointFollower, steps_to_follow
@@ -52,15 +53,24 @@ class BcppConfig:
     overshoot : float
         How far each sweep line continues past the region's edge, rising to the surface, to
         push its berm off the region [cells]; 0 stops at the edge.
+    slack : float
+        Step cap of an episode as a multiple of its plan length when the tool is not
+        kinematic. An arm lags behind its commands and needs a few more steps than the plan
+        (about 1.2 times on average for the UR5e); the episode ends as soon as the last
+        waypoint is reached, so the cap only stops a tool that never gets there. With the
+        kinematic tool the plan length is exact and is the horizon.
     """
 
     clearance: float = 0.02
     diagonal_regions: bool = True
     tool_depth: ToolDepth = ToolDepth.MEAN
     overshoot: float = 0.0
+    slack: float = 3.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool_depth", ToolDepth(self.tool_depth))
+        if not self.slack >= 1.0:
+            raise ConfigError(f"slack must be >= 1 (a multiple of the plan length), got {self.slack}")
 
 
 @dataclass(frozen=True)
@@ -285,7 +295,9 @@ def plan_bcpp(
 
 
 class BcppStrategy(Strategy):
-    """B-CPP executed by the waypoint follower; each episode lasts exactly its plan."""
+    """B-CPP executed by the waypoint follower; an episode ends when its last waypoint is
+    reached: after exactly the plan length with the kinematic tool, at most ``slack`` times it
+    otherwise."""
 
     name = "bcpp"
     config_class = BcppConfig
@@ -303,7 +315,14 @@ class BcppStrategy(Strategy):
             for b in range(batch.size)
         ]
         self._follower = WaypointFollower([p.waypoints for p in self.plans], env)
-        self.horizon = np.array([p.expected_steps(env.max_delta) for p in self.plans])
+        steps = np.array([p.expected_steps(env.max_delta) for p in self.plans], dtype=np.int64)
+        if env.robot != "kinematic":
+            steps = np.ceil(steps * self.config.slack).astype(np.int64)
+        self.horizon = steps
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self._follower.act(obs)
+
+    def finished(self) -> np.ndarray:
+        """Episodes whose every waypoint is reached."""
+        return self._follower.done.copy()

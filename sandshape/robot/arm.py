@@ -66,6 +66,16 @@ class ArmBatch:
         self._upper = np.asarray(robot.limits.position)
         self.saturated = np.zeros(n, dtype=bool)
         self.at_limit = np.zeros(n, dtype=bool)
+        # the six link capsules of every arm (the MJCF gives each link body one capsule)
+        capsule = self.model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE
+        self._links = np.array(
+            [
+                np.flatnonzero(capsule & (self.model.geom_bodyid == self.model.body(
+                    f"arm{b}_link{i + 1}").id))[0]
+                for b in range(n)
+                for i in range(6)
+            ]
+        ).reshape(n, 6)  # fmt: skip
         self.qpos[:] = robot.home
         mujoco.mj_forward(self.model, self.data)
 
@@ -74,6 +84,15 @@ class ArmBatch:
     def tool_position(self) -> np.ndarray:
         """``(B, 3)`` tool-bottom positions [m] in the box frame (copy), of the current joints."""
         return self._site_pos.copy()
+
+    def link_capsules(self) -> np.ndarray:
+        """``(B, 6, 7)`` capsules ``[ax, ay, az, bx, by, bz, radius]`` of each arm's six links
+        in the box frame [m], at the current joints (the tool is not among them)."""
+        centre = self.data.geom_xpos[self._links]
+        axis = self.data.geom_xmat[self._links].reshape(self.n, 6, 3, 3)[..., 2]
+        size = self.model.geom_size[self._links]
+        half = axis * size[..., 1:2]
+        return np.concatenate([centre - half, centre + half, size[..., :1]], axis=2)
 
     def tilt(self) -> np.ndarray:
         """``(B,)`` angle between each tool axis and the downward vertical [rad]."""

@@ -125,12 +125,10 @@ class RobotConfig:
         Damping ``lambda`` of the damped least-squares IK.
     ik_max_iter : int
         IK iterations per seed.
-    camera_position : tuple of float
-        Depth camera in the box frame [m]: about 0.37 m above the sand beside the ``y = L`` edge.
-    camera_target : tuple of float
-        Point the camera looks at [m].
-    camera_fovy : float
-        Vertical field of view [deg].
+
+    The depth camera is not a robot setting: the MuJoCo model takes it from
+    :class:`~sandshape.perception.config.CameraConfig` (0.37 m above the sand beside the box's
+    ``y = L`` edge, 70 deg vertical field of view), the same pose the simulated camera renders.
     """
 
     base_position: tuple[float, float, float] = (0.16, -0.30, 0.0)
@@ -147,9 +145,6 @@ class RobotConfig:
     ik_tol: float = 1e-9
     ik_damping: float = 1e-4
     ik_max_iter: int = 100
-    camera_position: tuple[float, float, float] = (0.16, 0.44, 0.43)
-    camera_target: tuple[float, float, float] = (0.16, 0.16, 0.06)
-    camera_fovy: float = 70.0
 
     def __post_init__(self) -> None:
         substeps = 1.0 / (self.control_rate * self.physics_dt) if self.physics_dt > 0 else 0
@@ -165,7 +160,6 @@ class RobotConfig:
             ),
             (self.kp > 0 and self.damping_ratio >= 0, "kp must be > 0 and damping_ratio >= 0"),
             (self.ik_tol > 0 and self.ik_max_iter >= 1, "ik_tol > 0 and ik_max_iter >= 1"),
-            (0 < self.camera_fovy < 180, "camera_fovy must lie in (0, 180) deg"),
         ]
         for ok, message in checks:
             if not ok:

@@ -26,6 +26,7 @@ import itertools
 import numpy as np
 
 from sandshape.errors import ConfigError
+from sandshape.perception.occluders import Occluders
 from sandshape.robot.arm import ArmBatch
 from sandshape.robot.config import RobotConfig, UnreachableError
 from sandshape.robot.kinematics import UR5eKinematics
@@ -122,6 +123,13 @@ class UR5eEmbodiment:
             "tilt_rad": self.arm.tilt(),
         }
         return actual
+
+    def occluders(self, sim: SandSim | None = None) -> Occluders:
+        """The arms' six link capsules per box in the box frame, now: what the depth camera
+        sees of the arm besides the tool (the environment hands this method to the height
+        source as its ``robot_geometry``)."""
+        capsules = self.arm.link_capsules()
+        return Occluders(np.zeros((self.arm.n, 0, 6)), capsules)
 
     def info(self) -> dict[str, np.ndarray]:
         """Per-box extras of the last step: ``tracking_error_m`` (distance from the command to

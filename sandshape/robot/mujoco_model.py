@@ -91,17 +91,18 @@ def _tray(sand: SandConfig, heightfield: bool) -> str:
     return "\n".join(geoms)
 
 
-def _camera(robot: RobotConfig) -> str:
-    position = np.asarray(robot.camera_position)
-    forward = np.asarray(robot.camera_target) - position
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    # MuJoCo cameras look along -z with x right and y up
+def _camera(sand: SandConfig, camera=None) -> str:
+    """The perception package's depth camera (one source of truth for its pose and field of
+    view): ``camera`` (a :class:`~sandshape.perception.camera.Camera`), default the default
+    camera beside ``sand``'s box."""
+    from sandshape.perception.camera import Camera
+
+    camera = camera or Camera.default(sand)
+    right, down = camera.pose.rotation[:, 0], camera.pose.rotation[:, 1]
+    # MuJoCo cameras look along -z with x right and y up; the optical frame has y down
     return (
-        f'<camera name="{CAMERA}" pos="{_vec(position)}" xyaxes="{_vec(right)} {_vec(up)}" '
-        f'fovy="{robot.camera_fovy}"/>'
+        f'<camera name="{CAMERA}" pos="{_vec(camera.pose.position)}" '
+        f'xyaxes="{_vec(right)} {_vec(-down)}" fovy="{camera.vfov_deg:.10g}"/>'
     )
 
 
@@ -110,13 +111,14 @@ def mjcf(
     sand: SandConfig | None = None,
     n_arms: int = 1,
     heightfield: bool = False,
+    camera=None,
 ) -> str:
     """MJCF text of ``n_arms`` independent UR5e arms (prefixes ``arm0_``, ...) over the tray.
 
     Parameters
     ----------
     robot : RobotConfig, optional
-        Arm, base placement, camera and physics time step.
+        Arm, base placement and physics time step.
     sand : SandConfig, optional
         Box size and sand depth of the drawn tray.
     n_arms : int
@@ -124,6 +126,8 @@ def mjcf(
     heightfield : bool
         Draw the sand as a height field ``sand`` (one sample per cell, filled in by the caller:
         ``model.hfield_data = heights / HFIELD_TOP``) instead of a flat slab.
+    camera : sandshape.perception.camera.Camera, optional
+        The depth camera ``depth_camera``; default the perception package's default camera.
     """
     robot = robot or RobotConfig()
     sand = sand or SandConfig()
@@ -152,7 +156,7 @@ def mjcf(
 <light pos="0.16 0.16 1.5" dir="0 0 -1" directional="true"/>
 <geom name="table" type="plane" pos="0.16 0.0 0" size="0.8 0.8 0.01" rgba="0.8 0.8 0.8 1"/>
 {_tray(sand, heightfield)}
-{_camera(robot)}
+{_camera(sand, camera)}
 {arms}
 </worldbody>
 <actuator>

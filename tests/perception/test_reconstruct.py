@@ -59,8 +59,9 @@ def test_min_mean_max_order_the_rim_cells():
     mean = reconstruct(heights, binning=Binning.MEAN).heights
     high = reconstruct(heights, binning=Binning.MAX).heights
     assert np.all(low <= mean + 1e-12) and np.all(mean <= high + 1e-12)
-    # the far wall faces the camera: the cell beyond the pit sees the slope up to the bed
-    assert low[0, 18, 15] < high[0, 18, 15] - 0.002
+    # the wall away from the camera (beyond the y = L edge) faces it: the cell beyond the pit
+    # on that side sees the slope up to the bed
+    assert low[0, 11, 15] < high[0, 11, 15] - 0.002
     flat = (slice(None), slice(0, 5), slice(None))
     assert np.allclose(low[flat], high[flat], atol=FLAT_TOL)
 
@@ -105,14 +106,14 @@ def test_nearest_and_interpolated_fill_on_a_slope():
 def test_a_capsule_occludes_and_its_points_are_dropped():
     heights = np.full((1, *SAND.grid_shape), SAND.h0)
     # an arm link lying 3 cm above the sand across the box
-    caps = np.array([[[0.05, 0.20, SAND.h0 + 0.03, 0.27, 0.20, SAND.h0 + 0.03, 0.015]]])
+    caps = np.array([[[0.05, 0.12, SAND.h0 + 0.03, 0.27, 0.12, SAND.h0 + 0.03, 0.015]]])
     robot = Occluders(np.zeros((1, 0, 6)), caps)
     depth = RENDERER.render(heights, robot)
     plain = RENDERER.render(heights)
     assert np.nanmax(plain - depth) > 0.01  # nearer than the sand where the link is
     result = Reconstructor(RENDERER.camera, SAND, fill_value=0.0)(depth, robot)
     hidden = ~result.observed[0]
-    assert hidden[21, 10:22].all()  # right under the link
+    assert hidden[10, 10:22].all()  # right under the link, on the side away from the camera
     assert np.abs(result.heights[0][~hidden] - SAND.h0).max() < FLAT_TOL
 
 

@@ -82,12 +82,20 @@ def test_mujoco_model_has_the_same_kinematics(kin, rng):
 
 
 def test_mjcf_has_the_perception_camera():
+    from sandshape.perception.camera import Camera
+    from sandshape.sim import SandConfig
+
     model = mujoco.MjModel.from_xml_string(mjcf(RobotConfig()))
     camera = model.camera("depth_camera")
     assert camera.fovy[0] == pytest.approx(70.0)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    # about 0.37 m above the 6 cm sand, beside the y = 0.32 m edge
+    # about 0.37 m above the 6 cm sand, beside the y = 0.32 m edge, away from the arm's base
     position = data.cam_xpos[camera.id]
     assert position[2] - 0.06 == pytest.approx(0.37, abs=0.01)
     assert position[1] > 0.32
+    # one source of truth: the pose the perception package renders from
+    perceived = Camera.default(SandConfig())
+    assert np.abs(position - perceived.pose.position).max() < 1e-9
+    optical = data.cam_xmat[camera.id].reshape(3, 3) * [1.0, -1.0, -1.0]  # MuJoCo: y up, -z fwd
+    assert np.abs(optical - perceived.pose.rotation).max() < 1e-9
