@@ -1,9 +1,9 @@
 """How fast the UR5e arm runs episodes against the kinematic point tool, in one process.
 
-Runs B-CPP on the first ``--episodes`` paired episodes of the shipped test goals twice, batched:
-once with the point tool (the tool goes where commanded) and once through the simulated UR5e
-(operational-space control at 20 Hz on MuJoCo physics, the tool's actual pose driving the sand
-at every tick). Prints wall time, environment steps per second, the arm's slowdown, the mean
+Runs B-CPP on the first ``--episodes`` paired episodes of the shipped test goals twice through
+the evaluation harness, batched: once with the point tool (the tool goes where commanded) and
+once through the simulated UR5e (operational-space control at 20 Hz on MuJoCo physics, the
+tool's actual pose driving the sand at every tick). Prints wall time, environment steps per second, the arm's slowdown, the mean
 tracking error and the Height Diff of both. Target: 100 arm episodes in under a minute.
 
     python benchmarks/robot_speed.py [--episodes 100] [--batch-size 50]
@@ -18,40 +18,23 @@ import time
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.env.episodes import paired_episode, placed_goal
-from sandshape.evaluate import metrics
-from sandshape.goals import default_goal_set_path, goal_mask, load_goal_set
-from sandshape.planners import plan_bcpp
-from sandshape.robot.embodiment import UR5eEmbodiment
-from sandshape.robot.rollout import PointTool, follow_plans
+from sandshape.evaluate import EvalConfig, evaluate
+from sandshape.goals import default_goal_set_path, load_goal_set
 
 
-def run(make, env, goals, episodes: np.ndarray, batch: int) -> dict[str, float]:
-    """All episodes in batches with one embodiment kind; totals and means."""
-    steps = wall = 0.0
-    diffs, errors = [], []
-    for first in range(0, len(episodes), batch):
-        part = episodes[first : first + batch]
-        specs = [paired_episode(0, int(k), len(goals), env) for k in part]
-        placed = np.stack([placed_goal(goals, s, env) for s in specs])
-        masks = goal_mask(placed, env.sand.h0)
-        starts = np.stack([s.ee_start for s in specs])
-        plans = [
-            plan_bcpp(goal, mask, start, env.sand).waypoints
-            for goal, mask, start in zip(placed, masks, starts, strict=True)
-        ]
-        result = follow_plans(make(env, len(part)), env, plans, starts)
-        steps += result.env_steps
-        wall += result.wall_time_s
-        diffs.append(metrics.height_diff_mm(placed, result.final, masks))
-        running = np.arange(result.tracking_error.shape[1])[None] < result.steps[:, None]
-        errors.append(result.tracking_error[running])
+def run(robot: str, goals, episodes: int, batch: int) -> dict[str, float]:
+    """B-CPP on the paired episodes through the evaluation harness with one embodiment."""
+    env = EnvConfig(robot=robot)
+    result = evaluate("bcpp", goals, EvalConfig(episodes=episodes, batch_size=batch), env)
+    values = result.results["bcpp"].values
+    wall = result.results["bcpp"].wall_time_s
+    steps = float(values["steps"].sum())
     return {
         "wall_s": wall,
         "steps": steps,
         "steps_per_s": steps / wall,
-        "height_diff_mm": float(np.concatenate(diffs).mean()),
-        "tracking_mm": float(np.concatenate(errors).mean() * 1000),
+        "height_diff_mm": float(values["height_diff_mm"].mean()),
+        "tracking_mm": float(values["tracking_error_mm"].mean()),
     }
 
 
@@ -74,12 +57,10 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--batch-size", type=int, default=50)
     args = parser.parse_args()
-    env = EnvConfig()
     goals = load_goal_set(default_goal_set_path("test"))
-    episodes = np.arange(args.episodes)
-    run(PointTool, env, goals, episodes[:2], 2)  # compile the sand kernels
-    point = run(PointTool, env, goals, episodes, args.batch_size)
-    arm = run(UR5eEmbodiment, env, goals, episodes, args.batch_size)
+    run("kinematic", goals, 2, 2)  # compile the sand kernels
+    point = run("kinematic", goals, args.episodes, args.batch_size)
+    arm = run("ur5e", goals, args.episodes, args.batch_size)
     print(
         f"load average {os.getloadavg()[0]:.2f}; B-CPP, {args.episodes} episodes, "
         f"B={args.batch_size}"

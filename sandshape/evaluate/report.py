@@ -19,6 +19,8 @@ METRIC_LABELS = {
     "execution_steps": "Execution [steps]",
 }
 
+TRACKING_LABEL = "Tracking error [mm]"
+
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
     """One row per method: mean, std and the tests against the first method, per metric.
@@ -40,8 +42,21 @@ def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> 
                 ref = ref if episodes is None else ref[episodes]
                 row[metric]["p_vs_first"] = mann_whitney_p(ref, mine)
                 row[metric]["p_wilcoxon_vs_first"] = wilcoxon_p(ref, mine)
+        if "tracking_error_mm" in values:  # not a paper metric: summarised, not tested
+            mine = values["tracking_error_mm"]
+            row["tracking_error_mm"] = asdict(
+                Summary.of(mine if episodes is None else mine[episodes])
+            )
         rows.append(row)
     return rows
+
+
+def has_tracking(evaluation: Evaluation) -> bool:
+    """Whether any method's tool missed its commands (an arm); the kinematic tool never does."""
+    return any(
+        np.any(result.values.get("tracking_error_mm", 0.0) > 0)
+        for result in evaluation.results.values()
+    )
 
 
 def family_of_episodes(evaluation: Evaluation) -> np.ndarray:
@@ -65,8 +80,14 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
     table.add_column("Method")
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]), justify="right")
+    tracking = has_tracking(evaluation)
+    if tracking:
+        table.add_column(escape(TRACKING_LABEL), justify="right")
     for row in summary_rows(evaluation, episodes):
-        table.add_row(escape(row["method"].upper()), *(_cell(row[m]) for m in METRIC_NAMES))
+        cells = [_cell(row[m]) for m in METRIC_NAMES]
+        if tracking:
+            cells.append(_cell(row["tracking_error_mm"]))
+        table.add_row(escape(row["method"].upper()), *cells)
     return table
 
 
@@ -105,7 +126,12 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     console.print(
         f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
         "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
-        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s.",
+        f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s ("
+        + ", ".join(
+            f"{m.upper()} {evaluation.results[m].wall_time_s / n * 1000:.1f} ms/episode"
+            for m in evaluation.methods
+        )
+        + ").",
         markup=False,
     )
 

@@ -70,7 +70,9 @@ class BcppConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool_depth", ToolDepth(self.tool_depth))
         if not self.slack >= 1.0:
-            raise ConfigError(f"slack must be >= 1 (a multiple of the plan length), got {self.slack}")
+            raise ConfigError(
+                f"slack must be >= 1 (a multiple of the plan length), got {self.slack}"
+            )
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ from sandshape.goals import goal_mask
 from sandshape.planners import plan_bcpp
 from sandshape.robot import RobotConfig
 from sandshape.robot.embodiment import UR5eEmbodiment
-from sandshape.robot.rollout import PointTool, follow_plans
 from sandshape.sim import SandSim
 
 ENV = EnvConfig()
@@ -115,22 +114,41 @@ def test_boxes_are_independent_and_runs_deterministic():
 
 
 @pytest.fixture(scope="module")
-def bcpp_episodes(small_goals):
+def bcpp_batches(small_goals):
+    from dataclasses import replace
+
+    from sandshape.planners.base import EpisodeBatch
+
     specs = [paired_episode(0, k, len(small_goals), ENV) for k in range(4)]
     placed = np.stack([placed_goal(small_goals, spec, ENV) for spec in specs])
     masks = goal_mask(placed, ENV.sand.h0)
     starts = np.stack([spec.ee_start for spec in specs])
-    plans = [plan_bcpp(placed[b], masks[b], starts[b], ENV.sand).waypoints for b in range(4)]
-    return placed, masks, starts, plans
+    rngs = tuple(np.random.default_rng(k) for k in range(4))
+    point = EpisodeBatch(placed, masks, starts, ENV, rngs)
+    return point, replace(point, config=replace(ENV, robot="ur5e"))
 
 
-def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_episodes):
-    placed, masks, starts, plans = bcpp_episodes
-    point = follow_plans(PointTool(ENV, 4), ENV, plans, starts)
-    arm = follow_plans(UR5eEmbodiment(ENV, 4), ENV, plans, starts)
-    assert np.array_equal(point.steps, point.expected_steps)
-    # the arm finishes every plan, lagging a little behind the point tool
-    assert (arm.steps >= arm.expected_steps).all() and (arm.steps < 2 * arm.expected_steps).all()
+def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_batches):
+    from sandshape.evaluate.harness import rollout
+    from sandshape.planners import BcppStrategy
+
+    point_batch, arm_batch = bcpp_batches
+    placed, masks = point_batch.goals, point_batch.goal_masks
+    planned = np.array(
+        [plan_bcpp(placed[b], masks[b], point_batch.ee_start[b], ENV.sand).expected_steps(
+            ENV.max_delta) for b in range(4)]
+    )  # fmt: skip
+    point = rollout(BcppStrategy(), point_batch)
+    arm = rollout(BcppStrategy(), arm_batch)
+    assert np.array_equal(point.horizon, planned)
+    assert np.all(point.tracking_error == 0)
+    # the arm finishes every plan (ends at its last waypoint, before the 3x cap), lagging a
+    # little behind the point tool
+    assert (arm.horizon > planned).all() and (arm.horizon < 2 * planned).all()
+    last = np.array([plan_bcpp(placed[b], masks[b], point_batch.ee_start[b], ENV.sand)
+                     .waypoints[-1] for b in range(4)])  # fmt: skip
+    reached = arm.tool[np.arange(4), arm.horizon]
+    assert np.abs(reached - last).max() < 1e-4
     h0 = ENV.sand.h0
     volume = h0 * placed[0].size
     assert np.allclose(arm.final.sum(axis=(1, 2)), volume, rtol=1e-9)
@@ -138,21 +156,7 @@ def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_episodes):
     diff_arm = metrics.height_diff_mm(placed, arm.final, masks)
     assert np.abs(diff_arm - diff_point).max() < 0.5
     assert metrics.changed_percent(arm.final, masks, h0).min() > 50
-    errors = arm.tracking_error[arm.tracking_error > 0]
-    assert 0 < errors.mean() < 1e-3
-
-
-def test_point_tool_rollout_equals_the_harness_bcpp_rollout(bcpp_episodes):
-    from sandshape.evaluate.harness import rollout
-    from sandshape.planners import BcppStrategy
-    from sandshape.planners.base import EpisodeBatch
-
-    placed, masks, starts, plans = bcpp_episodes
-    rngs = tuple(np.random.default_rng(k) for k in range(4))
-    harness = rollout(BcppStrategy(), EpisodeBatch(placed, masks, starts, ENV, rngs))
-    point = follow_plans(PointTool(ENV, 4), ENV, plans, starts)
-    assert np.array_equal(point.steps, harness.horizon)
-    assert np.array_equal(point.final, harness.final)
+    assert (arm.tracking_error > 0).all() and (arm.tracking_error < 1e-3).all()
 
 
 def test_partial_reset_leaves_the_other_boxes_alone():
