@@ -4,7 +4,8 @@ Runs B-CPP on the first ``--episodes`` paired episodes of the shipped test goals
 the evaluation harness, batched: once with the point tool (the tool goes where commanded) and
 once through the simulated UR5e (operational-space control at 20 Hz on MuJoCo physics, the
 tool's actual pose driving the sand at every tick). Prints wall time, environment steps per
-second, the arm's slowdown, the mean tracking error and the Height Diff of both. Target: 100 arm episodes in under a minute.
+second, the arm's slowdown, the mean tracking error and the Height Diff of both. Target: 100
+arm episodes in under a minute.
 
     python benchmarks/robot_speed.py [--episodes 100] [--batch-size 50]
 """
