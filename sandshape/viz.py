@@ -291,6 +291,38 @@ def plot_plan(
     return save_figure(figure, path, dpi)
 
 
+def _draw_path(ax: Axes, points: np.ndarray, label: str) -> None:
+    """An end-effector path (box frame [m]) over a height map in cm, its start marked."""
+    ax.plot(points[:, 0] * 100.0, points[:, 1] * 100.0, "-", color="red", linewidth=1, label=label)
+    ax.plot(points[:, 0] * 100.0, points[:, 1] * 100.0, ".", color="red", markersize=3)
+    ax.plot(points[0, 0] * 100.0, points[0, 1] * 100.0, "o", color="white", label="start")
+    ax.legend(loc="upper right", fontsize="small")
+
+
+def plot_run(
+    goal: np.ndarray,
+    final: np.ndarray,
+    tool_path: np.ndarray,
+    config: SandConfig | None,
+    path: Path | str,
+    method: str = "",
+    dpi: int = 100,
+) -> Path:
+    """One simulated episode: the executed tool path over the final height map, the goal, and
+    final minus goal (heights [m], path ``(T + 1, 3)`` box frame [m])."""
+    figure = new_figure((15.0, 4.2))
+    axes = figure.subplots(1, 3)
+    lo = min(float(goal.min()), float(final.min())) * 1000.0
+    hi = max(float(goal.max()), float(final.max())) * 1000.0
+    title = f"after {method}: executed tool path" if method else "executed tool path"
+    plot_height_map(final, axes[0], config, title=title, vmin=lo, vmax=hi)
+    _draw_path(axes[0], np.asarray(tool_path, dtype=np.float64).reshape(-1, 3), "tool")
+    plot_height_map(goal, axes[1], config, title="goal", vmin=lo, vmax=hi)
+    plot_height_map(final - goal, axes[2], config, title="after − goal")
+    figure.tight_layout()
+    return save_figure(figure, path, dpi)
+
+
 def height_map_rgb(
     heights: np.ndarray,
     h0: float,

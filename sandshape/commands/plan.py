@@ -1,8 +1,15 @@
-"""``sandshape plan``: a B-CPP coverage plan for one goal, optionally simulated."""
+"""``sandshape plan``: a B-CPP coverage plan for one goal, or any method simulated on it.
+
+B-CPP plans ahead: its regions, waypoints and JSON plan are printed and written, and
+``--trajectory`` times the waypoints for the UR5e. Every method (B-CPP included) can be run on
+the goal with ``--simulate``, through the evaluation harness's rollout (so it sees exactly what
+it sees in ``sandshape evaluate``), with ``--robot`` and ``--obs`` as there.
+"""
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -49,51 +56,100 @@ def plan(
         help="End-effector start X,Y,Z [m, box frame]; default above the box centre.",
     ),
     out: Path = typer.Option(
-        Path("plan.json"), "--out", help="Where to write the waypoints (JSON)."
+        Path("plan.json"),
+        "--out",
+        help="Where to write the waypoints (JSON); for a simulated method, its tool path.",
     ),
-    simulate: bool = typer.Option(False, "--simulate", help="Run the plan in the environment."),
+    simulate: bool = typer.Option(False, "--simulate", help="Run the method in the environment."),
     plot: Path = typer.Option(
         None,
         "--plot",
-        help="PNG of goal, result and difference (with --simulate) or of the planned path.",
+        help="PNG of the executed tool path over the result, the goal and the difference (with "
+        "--simulate) or of the planned path.",
     ),
     method: str = typer.Option(
         "bcpp",
         "--method",
-        help="B-CPP with options, e.g. bcpp:tool_depth=lowest,overshoot=1.",
+        help="Any registered method with options, e.g. bcpp:tool_depth=lowest,overshoot=1 or "
+        "rand (methods other than bcpp need --simulate).",
+    ),
+    robot: str = typer.Option(
+        "kinematic", "--robot", help="What moves the tool in --simulate: kinematic or ur5e."
+    ),
+    height_source: str = typer.Option(
+        "privileged", "--obs", help="What the method observes in --simulate."
+    ),
+    trajectory: Path = typer.Option(
+        None,
+        "--trajectory",
+        help="Also write a UR5e joint trajectory (CSV, and JSON beside it) through the plan's "
+        "waypoints (or, for another method, its simulated tool path).",
     ),
 ) -> None:
-    """Plan B-CPP for a goal: regions, waypoints, path length and expected steps."""
+    """Plan a goal: B-CPP's regions and waypoints, or any method simulated (--simulate)."""
     import numpy as np
     from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
 
     from sandshape.atomic import Output, created_folders, prepare_outputs
+    from sandshape.env.embodiment import EMBODIMENTS
+    from sandshape.env.height_source import HEIGHT_SOURCES
     from sandshape.evaluate.methods import MethodSpec, make_strategy
     from sandshape.goals import load_goal
-    from sandshape.planners import plan_bcpp
 
     spec = MethodSpec.parse(method)
-    if spec.name != "bcpp":
-        raise ConfigError(
-            f"plan makes B-CPP plans: --method must be bcpp[:options], got {method!r}"
-        )
     strategy = make_strategy(spec)
+    planned = spec.name == "bcpp"
+    if not planned and not simulate:
+        raise ConfigError(
+            f"method {spec.label!r} acts on what it observes and has no plan to print: add "
+            "--simulate to run it (only bcpp plans ahead)"
+        )
     point = parse_point(start) if start else None
-    paths = prepare_outputs(
-        [Output("--out", out), Output("--plot", plot, kind="figure")], {"GOAL": goal}
-    )
-    new_folders = created_folders([paths["--out"], paths.get("--plot")])
+    outputs = [Output("--out", out), Output("--plot", plot, kind="figure")]
+    if trajectory is not None:
+        outputs += [
+            Output("--trajectory", trajectory, suffixes=(".csv",)),
+            Output("--trajectory (its JSON)", trajectory.with_suffix(".json")),
+        ]
+    paths = prepare_outputs(outputs, {"GOAL": goal})
+    new_folders = created_folders([paths.get(o.flag) for o in outputs])
     target = load_goal(goal, index=index)
     sand, env = goal_box_configs(goal, GoalSet.from_goals([target]))
+    env = replace(env, robot=robot, height_source=height_source)
+    EMBODIMENTS.load(env.robot)  # not installed -> one error line before any work
+    HEIGHT_SOURCES.load(env.height_source)
     box_x, box_y = sand.box_size
     if point is not None:
         check_start(point, env)
     # One validated start for the plan and for --simulate alike.
     origin = np.array(point or (box_x / 2, box_y / 2, sand.h0 + env.start_clearance))
-    coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
     console = Console()
+    if planned:
+        from sandshape.planners import plan_bcpp
+
+        coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
+        _print_plan(coverage, goal, target, env, console)
+        if trajectory is not None:  # before any file: an unreachable waypoint writes nothing
+            _export(origin, coverage.waypoints, paths["--trajectory"], console)
+        steps = coverage.expected_steps(env.max_delta)
+        document = {**coverage.to_dict(), "expected_steps": steps}
+        text = json.dumps(document, indent=1) + "\n"
+        written = write_text_atomic(paths["--out"], text)
+        console.print(f"waypoints written to {written}", markup=False)
+    if simulate:
+        _simulate(spec.label, strategy, target, env, origin, paths, console, planned)
+    elif plot:
+        from sandshape.viz import plot_plan
+
+        written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
+        console.print(f"plan plot written to {written}", markup=False)
+    report_created(new_folders)
+
+
+def _print_plan(coverage, goal: Path, target, env, console) -> None:
+    from rich.markup import escape
+    from rich.table import Table
+
     table = Table(title=escape(f"B-CPP plan for {goal.name} ({target.family})"))
     for column in ("region", "centroid x, y [cm]", "goal cells", "B-cells", "waypoints"):
         table.add_column(escape(column), justify="right")
@@ -107,24 +163,25 @@ def plan(
             str(region.n_waypoints),
         )
     console.print(table)
-    steps = coverage.expected_steps(env.max_delta)
     console.print(
         f"{len(coverage.regions)} regions, {len(coverage.waypoints)} waypoints, "
-        f"path {coverage.path_length:.3f} m, expected {steps} steps"
+        f"path {coverage.path_length:.3f} m, expected {coverage.expected_steps(env.max_delta)} "
+        "steps"
     )
-    text = json.dumps({**coverage.to_dict(), "expected_steps": steps}, indent=1) + "\n"
-    console.print(f"waypoints written to {write_text_atomic(paths['--out'], text)}", markup=False)
-    if simulate:
-        _simulate(target, env, origin, paths.get("--plot"), console, strategy)
-    elif plot:
-        from sandshape.viz import plot_plan
-
-        written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
-        console.print(f"plan plot written to {written}", markup=False)
-    report_created(new_folders)
 
 
-def _simulate(target, env, origin, plot, console, strategy) -> None:
+def _export(start, waypoints, path: Path, console) -> None:
+    """The UR5e joint trajectory through ``waypoints``; UnreachableError (one line) if one is
+    out of reach."""
+    from sandshape.robot.trajectory import export_plan
+
+    traj, meta = export_plan(start, waypoints, path)
+    console.print(
+        f"UR5e trajectory ({traj.duration:.1f} s) written to {path} and {meta}", markup=False
+    )
+
+
+def _simulate(label, strategy, target, env, origin, paths, console, planned) -> None:
     import numpy as np
 
     from sandshape.evaluate.harness import episode_metrics, rollout
@@ -135,20 +192,40 @@ def _simulate(target, env, origin, plot, console, strategy) -> None:
     )
     result = rollout(strategy, batch)
     values = episode_metrics(batch, result)
-    console.print(
-        f"simulated: Height Diff {values['height_diff_mm'][0]:.2f} mm, "
-        f"Changed {values['changed_pct'][0]:.1f} %, "
-        f"Execution {values['execution_steps'][0]} steps"
+    steps = int(result.horizon[0])
+    tool = result.tool[0, : steps + 1]
+    tracking = (
+        f", tracking error {values['tracking_error_mm'][0]:.3f} mm"
+        if env.robot != "kinematic"
+        else ""
     )
-    if plot:
-        from sandshape.viz import plot_height_maps
+    console.print(
+        f"simulated {label} ({env.robot}, {env.height_source} heights): Height Diff "
+        f"{values['height_diff_mm'][0]:.2f} mm, Changed {values['changed_pct'][0]:.1f} %, "
+        f"Execution {values['execution_steps'][0]} steps of {steps}{tracking}",
+        markup=False,
+    )
+    if not planned:
+        if "--trajectory" in paths:
+            _export(tool[0], tool[1:], paths["--trajectory"], console)
+        document = {
+            "method": label,
+            "frame": "box corner, x = columns, y = rows, z above the floor",
+            "units": "m",
+            "robot": env.robot,
+            "height_source": env.height_source,
+            "tool_path": tool.tolist(),
+            **{key: values[key][0].item() for key in ("height_diff_mm", "changed_pct",
+                                                       "execution_steps", "steps",
+                                                       "tracking_error_mm")},
+        }  # fmt: skip
+        text = json.dumps(document, indent=1) + "\n"
+        written = write_text_atomic(paths["--out"], text)
+        console.print(f"tool path written to {written}", markup=False)
+    if paths.get("--plot"):
+        from sandshape.viz import plot_run
 
-        initial = np.full_like(target.heights, env.sand.h0)
-        final = result.final[0]
-        written = plot_height_maps(
-            [initial, final, target.heights, final - target.heights],
-            ["before", "after B-CPP", "goal", "after − goal"],
-            plot,
-            config=env.sand,
+        written = plot_run(
+            target.heights, result.final[0], tool, env.sand, paths["--plot"], label.upper()
         )
-        console.print(f"before/after/goal plot written to {written}", markup=False)
+        console.print(f"tool path, goal and difference plot written to {written}", markup=False)
