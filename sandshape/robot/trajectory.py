@@ -227,10 +227,13 @@ def plan_trajectory(
 def write_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
     """Write ``traj`` as CSV at ``path`` and its description as JSON beside it; returns the JSON
     path (``path`` with suffix ``.json``)."""
+    from sandshape.atomic import atomic_write, write_text_atomic
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     table = np.column_stack([traj.time, traj.position, traj.velocity, traj.acceleration])
-    np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.12g")
+    with atomic_write(path, "w") as handle:  # whole or absent, as every output
+        np.savetxt(handle, table, delimiter=",", header=",".join(COLUMNS), comments="",
+                   fmt="%.12g")  # fmt: skip
     meta = {
         "format": FORMAT,
         "csv": path.name,
@@ -246,9 +249,7 @@ def write_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
         "limits": traj.robot.limits.to_dict(),
         "robot": traj.robot.to_dict(),
     }
-    json_path = path.with_suffix(".json")
-    json_path.write_text(json.dumps(meta, indent=1) + "\n")
-    return json_path
+    return write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1) + "\n")
 
 
 def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> JointTrajectory:

@@ -170,7 +170,7 @@ def test_cli_methods_case_insensitive_and_errors_in_one_line(tmp_path):
     plan = runner.invoke(
         app, ["plan", "tests/data/missing.npy", "--method", "rand", "--out", str(tmp_path / "p")]
     )
-    assert plan.exit_code == 1 and "--method must be bcpp" in plan.output
+    assert plan.exit_code == 1 and "add --simulate" in plan.output
 
 
 def test_cli_height_source_and_robot(tmp_path):
