@@ -104,3 +104,68 @@ def test_json_and_table_carry_both_tests(small_goals):
     text = console.export_text()
     assert "Height Diff [mm] MW / Wilcoxon" in text and "Wilcoxon signed-rank" in text
     assert "Mann-Whitney U (two-sided, unpaired" in text
+
+
+class _StopsEarly:
+    """Pushes straight down; episode 0 declares itself done after two steps, the others run
+    their whole horizon of five."""
+
+    def __new__(cls):
+        from sandshape.planners.base import Strategy
+
+        class Down(Strategy):
+            config_class = None
+
+            def reset(self, batch, obs):
+                self.horizon = np.full(batch.size, 5)
+                self.t = 0
+
+            def act(self, obs):
+                self.t += 1
+                return np.tile([0.0, 0.0, -0.25], (len(self.horizon), 1))
+
+            def finished(self):
+                done = np.zeros(len(self.horizon), dtype=bool)
+                done[0] = self.t > 2
+                return done
+
+        return Down()
+
+
+def test_a_strategy_that_finishes_ends_its_episode_there(small_goals):
+    from sandshape.env.config import EnvConfig
+    from sandshape.evaluate.harness import rollout
+    from sandshape.planners.base import EpisodeBatch
+
+    env = EnvConfig()
+    goals = np.stack([small_goals.heights[0]] * 2)
+    start = np.tile([0.16, 0.16, env.sand.h0 + 0.005], (2, 1))
+    rngs = (np.random.default_rng(0), np.random.default_rng(1))
+    batch = EpisodeBatch(goals, goals < env.sand.h0, start, env, rngs)
+    result = rollout(_StopsEarly(), batch)
+    assert result.horizon.tolist() == [2, 5]
+    assert result.in_sand.shape == (2, 5) and result.tool.shape == (2, 6, 3)
+    # 1 cm down per step: episode 0's final sand is the pit after two steps, 1 cm shallower
+    # than episode 1's after five (the tool enters the sand 5 mm below the start)
+    z = result.tool[:, :, 2]
+    assert np.allclose(np.diff(z[1]), -0.01)
+    assert result.final[0].min() == pytest.approx(start[0, 2] - 0.02, abs=1e-9)
+    assert result.final[1].min() == pytest.approx(start[1, 2] - 0.05, abs=1e-9)
+    assert (result.tracking_error == 0).all()
+
+
+def test_tracking_error_column_only_where_a_tool_misses(small_goals):
+    from rich.console import Console
+
+    from sandshape.evaluate.report import print_report, write_csv
+
+    evaluation = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=2, seed=0))
+    assert (evaluation.results["bcpp"].values["tracking_error_mm"] == 0).all()
+    console = Console(record=True, width=200)
+    print_report(evaluation, console)
+    assert "Tracking error" not in console.export_text()
+    evaluation.results["rand"].values["tracking_error_mm"][:] = [0.2, 0.4]
+    console = Console(record=True, width=200)
+    print_report(evaluation, console)
+    assert "0.30 ± " in console.export_text()
+    assert to_json(evaluation)["summary"][1]["tracking_error_mm"]["mean"] == pytest.approx(0.3)
