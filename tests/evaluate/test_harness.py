@@ -157,7 +157,7 @@ def test_a_strategy_that_finishes_ends_its_episode_there(small_goals):
 def test_tracking_error_column_only_where_a_tool_misses(small_goals):
     from rich.console import Console
 
-    from sandshape.evaluate.report import print_report, write_csv
+    from sandshape.evaluate.report import print_report
 
     evaluation = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=2, seed=0))
     assert (evaluation.results["bcpp"].values["tracking_error_mm"] == 0).all()
