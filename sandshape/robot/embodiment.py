@@ -26,7 +26,6 @@ import itertools
 import numpy as np
 
 from sandshape.errors import ConfigError
-from sandshape.perception.occluders import Occluders
 from sandshape.robot.arm import ArmBatch
 from sandshape.robot.config import RobotConfig, UnreachableError
 from sandshape.robot.kinematics import UR5eKinematics
@@ -124,10 +123,12 @@ class UR5eEmbodiment:
         }
         return actual
 
-    def occluders(self, sim: SandSim | None = None) -> Occluders:
+    def occluders(self, sim: SandSim | None = None):
         """The arms' six link capsules per box in the box frame, now: what the depth camera
         sees of the arm besides the tool (the environment hands this method to the height
-        source as its ``robot_geometry``)."""
+        source as its ``robot_geometry``); a ``sandshape.perception.occluders.Occluders``."""
+        from sandshape.perception.occluders import Occluders  # only when a camera looks
+
         capsules = self.arm.link_capsules()
         return Occluders(np.zeros((self.arm.n, 0, 6)), capsules)
 
