@@ -93,3 +93,38 @@ def test_plan_rejects_bad_start_and_set_without_index(tmp_path, small_goals):
     assert result.exit_code == 1 and "--start must be X,Y,Z" in result.output
     result = runner.invoke(app, ["plan", goals])
     assert result.exit_code == 1 and "index" in result.output
+
+
+def _evaluate(tmp_path, goals, name: str, *flags: str) -> dict:
+    out = tmp_path / f"{name}.json"
+    args = ["evaluate", "--method", "bcpp,rand", "--goals", str(goals), "--episodes", "3"]
+    result = runner.invoke(
+        app, [*args, *flags, "--json", str(out), "--csv", str(tmp_path / f"{name}.csv"),
+              "--no-progress"], terminal_width=200,
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    data["output"] = result.output
+    return data
+
+
+def test_evaluate_through_the_arm_and_the_camera(tmp_path, small_goals):
+    goals = small_goals.save(tmp_path / "goals.npz")
+    point = _evaluate(tmp_path, goals, "point")
+    arm = _evaluate(tmp_path, goals, "arm", "--robot", "ur5e")
+    seen = _evaluate(tmp_path, goals, "seen", "--robot", "ur5e", "--obs", "reconstructed")
+    assert arm["environment"] == {"height_source": "privileged", "robot": "ur5e"}
+    assert "Tracking error" in arm["output"] and "Tracking error" not in point["output"]
+    for method in ("bcpp", "rand"):
+        assert point["episodes"][method]["tracking_error_mm"] == [0.0] * 3
+        tracking = np.array(arm["episodes"][method]["tracking_error_mm"])
+        assert ((tracking > 0) & (tracking < 1.0)).all()  # a lag, well under a millimetre
+    # the arm completes B-CPP's plans, in more steps than the point tool
+    steps = {name: np.array(d["episodes"]["bcpp"]["steps"]) for name, d in
+             (("point", point), ("arm", arm))}  # fmt: skip
+    assert (steps["arm"] > steps["point"]).all() and (steps["arm"] < 2 * steps["point"]).all()
+    diff = np.array(arm["episodes"]["bcpp"]["height_diff_mm"])
+    assert np.abs(diff - point["episodes"]["bcpp"]["height_diff_mm"]).max() < 0.5
+    # neither method looks at the sand: the camera (with the arm in view) changes nothing
+    assert seen["episodes"] == arm["episodes"]
+    assert "tracking_error_mm" in (tmp_path / "arm.csv").read_text().splitlines()[0]
