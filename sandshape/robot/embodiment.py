@@ -123,6 +123,15 @@ class UR5eEmbodiment:
         }
         return actual
 
+    def occluders(self, sim: SandSim | None = None):
+        """The arms' six link capsules per box in the box frame, now: what the depth camera
+        sees of the arm besides the tool (the environment hands this method to the height
+        source as its ``robot_geometry``); a ``sandshape.perception.occluders.Occluders``."""
+        from sandshape.perception.occluders import Occluders  # only when a camera looks
+
+        capsules = self.arm.link_capsules()
+        return Occluders(np.zeros((self.arm.n, 0, 6)), capsules)
+
     def info(self) -> dict[str, np.ndarray]:
         """Per-box extras of the last step: ``tracking_error_m`` (distance from the command to
         the tool at the step's end), ``unreachable`` (command outside the checked workspace),
