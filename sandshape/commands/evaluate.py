@@ -27,6 +27,11 @@ def evaluate(
     workers: int = typer.Option(1, "--workers", help="Parallel processes (same results)."),
     batch_size: int = typer.Option(50, "--batch-size", help="Episodes per simulator batch."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+    mismatch: bool = typer.Option(
+        False,
+        "--mismatch",
+        help="Run on a perturbed sand (repose, material, start bed); planners keep the nominal.",
+    ),
 ) -> None:
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
@@ -36,7 +41,15 @@ def evaluate(
     from sandshape.goals import default_goal_set_path, load_goal_set
 
     names = parse_methods(method)
-    config = EvalConfig(episodes=episodes, seed=seed, batch_size=batch_size, workers=workers)
+    from sandshape.evaluate.mismatch import MismatchConfig
+
+    config = EvalConfig(
+        episodes=episodes,
+        seed=seed,
+        batch_size=batch_size,
+        workers=workers,
+        mismatch=MismatchConfig() if mismatch else None,
+    )
     goal_set = load_goal_set(goals if goals is not None else default_goal_set_path("test"))
     result = run_evaluation(names, goal_set, config, progress=progress)
     console = Console()

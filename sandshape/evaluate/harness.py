@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import time
 import zlib
@@ -18,8 +19,10 @@ from sandshape.env.rewards import shaping_distance
 from sandshape.errors import ConfigError
 from sandshape.evaluate import metrics
 from sandshape.evaluate.methods import make_strategy, parse_methods
+from sandshape.evaluate.mismatch import MismatchConfig, episode_world
 from sandshape.goals import GoalSet, goal_mask
 from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.sim.config import SandConfig
 
 METRIC_NAMES = ("height_diff_mm", "changed_pct", "execution_steps")
 
@@ -40,6 +43,9 @@ class EvalConfig:
         Processes; results are identical to a serial run.
     snapshots : int
         Episodes whose goal and final height maps are kept for plots.
+    mismatch : MismatchConfig, optional
+        Run the episodes on a perturbed sand and start bed (strategies keep the nominal
+        ``EnvConfig``); None runs them on the nominal sand.
     """
 
     episodes: int = 100
@@ -47,6 +53,7 @@ class EvalConfig:
     batch_size: int = 50
     workers: int = 1
     snapshots: int = 4
+    mismatch: MismatchConfig | None = None
 
     def __post_init__(self) -> None:
         for name in ("episodes", "batch_size", "workers"):
@@ -99,14 +106,31 @@ class Rollout:
     """``(B, T)`` bool, tool immersed in the sand after each step."""
     horizon: np.ndarray
     """``(B,)`` episode lengths [steps]."""
+    start: np.ndarray
+    """``(B, H, W)`` heights at the start [m]."""
 
 
-def rollout(strategy: Strategy, batch: EpisodeBatch) -> Rollout:
-    """Run a strategy on a batch of episodes: start, reset, act until each horizon."""
+def rollout(
+    strategy: Strategy,
+    batch: EpisodeBatch,
+    sand: SandConfig | None = None,
+    start_heights: np.ndarray | None = None,
+) -> Rollout:
+    """Run a strategy on a batch of episodes: start, reset, act until each horizon.
+
+    ``sand`` and ``start_heights`` ``(B, H, W)`` [m] replace the true sand model and the flat
+    start bed (model mismatch); the strategy still sees ``batch.config``.
+    """
     batch = batch.with_start(strategy.start_positions(batch))
     env_config = replace(batch.config, max_steps=np.iinfo(np.int32).max)
-    core = ShapingCore(env_config, batch.size)
+    core = ShapingCore(env_config if sand is None else replace(env_config, sand=sand), batch.size)
     obs = core.reset(batch.goals, batch.ee_start)
+    if start_heights is not None:
+        # the tool starts above the sand, so the bed can be swapped under it
+        core.sim.set_state(dataclasses.replace(core.sim.get_state(), heights=start_heights))
+        obs = core.observe()
+    start = core.sim.heights.copy()
+    strategy.bind_sim(core.sim.get_state)
     strategy.reset(batch, obs)
     horizon = np.asarray(strategy.horizon, dtype=np.int64)
     longest = int(horizon.max(initial=0))
@@ -119,7 +143,45 @@ def rollout(strategy: Strategy, batch: EpisodeBatch) -> Rollout:
         in_sand[:, t] = info["immersed"]
         ending = horizon == t + 1
         final[ending] = core.sim.heights[ending]
-    return Rollout(final, in_sand, horizon)
+    return Rollout(final, in_sand, horizon, start)
+
+
+def _take(batch: EpisodeBatch, index: np.ndarray) -> EpisodeBatch:
+    return EpisodeBatch(
+        batch.goals[index],
+        batch.goal_masks[index],
+        batch.ee_start[index],
+        batch.config,
+        tuple(batch.rngs[i] for i in index),
+    )
+
+
+def mismatched_rollout(
+    strategy: Strategy,
+    batch: EpisodeBatch,
+    episodes: np.ndarray,
+    seed: int,
+    mismatch: MismatchConfig,
+) -> Rollout:
+    """:func:`rollout` on each episode's perturbed sand; episodes that share one sand model
+    (the perturbation signs) run as one batch."""
+    worlds = [episode_world(seed, int(k), batch.config.sand, mismatch) for k in episodes]
+    beds = np.stack([bed for _, bed in worlds])
+    groups: dict = {}
+    for i, (sand, _) in enumerate(worlds):
+        groups.setdefault(sand, []).append(i)
+    parts = {
+        sand: (np.array(idx), rollout(strategy, _take(batch, np.array(idx)), sand, beds[idx]))
+        for sand, idx in groups.items()
+    }
+    longest = max(part.in_sand.shape[1] for _, part in parts.values())
+    final, start = np.empty_like(batch.goals), np.empty_like(batch.goals)
+    in_sand = np.zeros((batch.size, longest), dtype=bool)
+    horizon = np.zeros(batch.size, dtype=np.int64)
+    for idx, part in parts.values():
+        final[idx], start[idx], horizon[idx] = part.final, part.start, part.horizon
+        in_sand[idx, : part.in_sand.shape[1]] = part.in_sand
+    return Rollout(final, in_sand, horizon, start)
 
 
 def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarray]:
@@ -127,9 +189,10 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
     h0 = batch.config.sand.h0
     return {
         "height_diff_mm": metrics.height_diff_mm(batch.goals, result.final, batch.goal_masks),
-        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, h0),
+        # changed from the start bed (flat at h0 unless the bed is perturbed)
+        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, result.start),
         "changed_1mm_pct": metrics.changed_percent(
-            result.final, batch.goal_masks, h0, metrics.COARSE_CHANGED_TOL
+            result.final, batch.goal_masks, result.start, metrics.COARSE_CHANGED_TOL
         ),
         "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
         "steps": result.horizon,
@@ -154,7 +217,12 @@ def run_episodes(
         env_config,
         rngs,
     )
-    result = rollout(make_strategy(method), batch)
+    if config.mismatch is None:
+        result = rollout(make_strategy(method), batch)
+    else:
+        result = mismatched_rollout(
+            make_strategy(method), batch, episodes, config.seed, config.mismatch
+        )
     elapsed = time.perf_counter() - start_time
     values = {
         "episode": np.asarray(episodes, dtype=np.int64),

@@ -6,10 +6,12 @@ from collections.abc import Callable
 
 from sandshape.errors import ConfigError
 from sandshape.planners import BcppStrategy, RandomStrategy, Strategy
+from sandshape.planners.mpc import MpcStrategy
 
 STRATEGIES: dict[str, Callable[[], Strategy]] = {
     "bcpp": BcppStrategy,
     "rand": RandomStrategy,
+    "mpc": MpcStrategy,
 }
 """Method name -> factory of a fresh strategy."""
 

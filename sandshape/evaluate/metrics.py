@@ -29,9 +29,12 @@ def height_diff_mm(goal: np.ndarray, final: np.ndarray, mask: np.ndarray) -> np.
 
 
 def changed_percent(
-    final: np.ndarray, mask: np.ndarray, h0: float, tol: float = CHANGED_TOL
+    final: np.ndarray, mask: np.ndarray, h0: float | np.ndarray, tol: float = CHANGED_TOL
 ) -> np.ndarray:
-    """Changed: share of goal-area cells with ``|h_c - h0| > tol`` [%], ``(B,)``."""
+    """Changed: share of goal-area cells with ``|h_c - h0| > tol`` [%], ``(B,)``.
+
+    ``h0`` is the flat bed's height [m] or the start heights ``(B, H, W)`` of a perturbed bed.
+    """
     changed = (np.abs(final - h0) > tol) & mask
     return changed.sum(axis=(1, 2)) / np.maximum(mask.sum(axis=(1, 2)), 1) * 100.0
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from sandshape.env.config import EnvConfig
+from sandshape.sim import SimState
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,8 @@ class Strategy(ABC):
 
     The harness calls :meth:`start_positions`, resets the environment there, calls
     :meth:`reset` with the first observation, then :meth:`act` every step for
-    ``horizon[b]`` steps of episode ``b``.
+    ``horizon[b]`` steps of episode ``b``. Before :meth:`reset` it hands every strategy a
+    read-only handle on the true sand through :meth:`bind_sim`.
     """
 
     name: str = "strategy"
@@ -58,6 +61,10 @@ class Strategy(ABC):
     def start_positions(self, batch: EpisodeBatch) -> np.ndarray:
         """Where the end-effector starts, ``(B, 3)`` [m]; by default the episodes' own start."""
         return batch.ee_start
+
+    def bind_sim(self, get_state: Callable[[], SimState]) -> None:  # noqa: B027 (optional hook)
+        """Receive ``get_state``: it returns a copied snapshot of the true boxes, never a handle
+        that could change them. Strategies that plan on the sand keep it; by default ignored."""
 
     @abstractmethod
     def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:

@@ -1,0 +1,85 @@
+"""Model mismatch: episodes on a perturbed sand while model-based planners keep the nominal one.
+
+Each episode draws its own perturbation from ``(seed, episode)`` alone, so every method meets
+the same sand in the same episode (the comparison stays paired): the angle of repose moves by
+``repose_deg`` up or down, each scaled material parameter by the factor ``1 +- relative``, and
+the start bed gets small Gaussian height noise. Signs are drawn, magnitudes are not: every
+episode is off by the full amount, in a random direction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from sandshape.errors import ConfigError
+from sandshape.sim.config import SandConfig
+
+MISMATCH_KEY = zlib.crc32(b"mismatch")
+"""Third entry of an episode's perturbation seed ``[seed, episode, MISMATCH_KEY]``."""
+
+
+@dataclass(frozen=True)
+class MismatchConfig:
+    """How far the evaluated sand is off the nominal model.
+
+    Parameters
+    ----------
+    repose_deg : float
+        Shift of the angle of repose [deg], up or down.
+    relative : float
+        Relative error of each parameter in ``scaled`` (factor ``1 + relative`` or
+        ``1 - relative``).
+    scaled : tuple of str
+        ``SandConfig`` fields (deposition and compaction parameters) scaled by ``relative``.
+    bed_noise : float
+        Standard deviation of the start bed's height noise [m], cut at three deviations.
+    """
+
+    repose_deg: float = 2.0
+    relative: float = 0.2
+    scaled: tuple[str, ...] = ()
+    bed_noise: float = 0.5e-3
+
+    def __post_init__(self) -> None:
+        known = {field.name for field in dataclasses.fields(SandConfig)}
+        unknown = [name for name in self.scaled if name not in known]
+        if unknown:
+            raise ConfigError(f"mismatch scales unknown SandConfig fields: {', '.join(unknown)}")
+        if self.repose_deg < 0 or not 0 <= self.relative < 1 or self.bed_noise < 0:
+            raise ConfigError("mismatch needs repose_deg >= 0, 0 <= relative < 1, bed_noise >= 0")
+
+
+def perturb_sand(
+    config: SandConfig, rng: np.random.Generator, mismatch: MismatchConfig | None = None
+) -> SandConfig:
+    """``config`` with its repose angle and scaled parameters moved in random directions."""
+    mismatch = mismatch or MismatchConfig()
+    signs = rng.choice([-1.0, 1.0], size=1 + len(mismatch.scaled))
+    changes = {"repose_angle_deg": config.repose_angle_deg + signs[0] * mismatch.repose_deg}
+    for sign, name in zip(signs[1:], mismatch.scaled, strict=True):
+        changes[name] = getattr(config, name) * (1.0 + sign * mismatch.relative)
+    return dataclasses.replace(config, **changes)
+
+
+def noisy_bed(
+    config: SandConfig, rng: np.random.Generator, mismatch: MismatchConfig | None = None
+) -> np.ndarray:
+    """A start bed ``(H, W)`` [m]: ``h0`` plus Gaussian noise cut at three deviations.
+
+    At 0.5 mm over 1 cm cells the noise slopes stay far below any angle of repose.
+    """
+    mismatch = mismatch or MismatchConfig()
+    noise = np.clip(rng.standard_normal(config.grid_shape), -3.0, 3.0) * mismatch.bed_noise
+    return config.h0 + noise
+
+
+def episode_world(
+    seed: int, episode: int, config: SandConfig, mismatch: MismatchConfig
+) -> tuple[SandConfig, np.ndarray]:
+    """The perturbed sand and start bed of episode ``episode``, the same for every method."""
+    rng = np.random.default_rng([seed, episode, MISMATCH_KEY])
+    return perturb_sand(config, rng, mismatch), noisy_bed(config, rng, mismatch)

@@ -1,0 +1,104 @@
+"""Settings of the MPC planner, with a measured default and a fast preset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Literal
+
+from sandshape.errors import ConfigError
+
+Preset = Literal["default", "fast"]
+
+PRESETS: dict[str, dict[str, int]] = {
+    # chosen by benchmarks/mpc_speed.py (Height Diff against planning budget): past this budget
+    # the curve is flat within its noise, below it Height Diff rises
+    "default": {"horizon": 6, "samples": 64, "iters": 3, "elites": 8},
+    # a quarter of the default's rollouts, for interactive use
+    "fast": {"horizon": 4, "samples": 32, "iters": 2, "elites": 6},
+}
+"""Budget of each preset; explicit options override it."""
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Options of :class:`~sandshape.planners.mpc.MpcStrategy` (``--method mpc:key=value,...``).
+
+    ``horizon``, ``samples``, ``iters`` and ``elites`` left at ``None`` come from ``preset``.
+
+    Parameters
+    ----------
+    preset : {"default", "fast"}
+        Planning budget; see :data:`PRESETS`.
+    horizon : int, optional
+        Steps each candidate plans ahead (a lift out of the sand follows its last step).
+    samples : int, optional
+        Candidate action sequences per box and CEM iteration.
+    iters : int, optional
+        CEM iterations per decision.
+    elites : int, optional
+        Best candidates the sampling distribution is refitted to.
+    init_std : float
+        Standard deviation of the sampling distribution at each decision [action units].
+    min_std : float
+        Floor of the refitted standard deviation [action units].
+    smoothing : float
+        Share of the old mean and deviation kept at each refit (0: refit to the elites only).
+    outside_weight : float
+        Weight of the damage outside the goal area (mean ``|h_g - h_c|`` there, piles included)
+        against the shaping distance.
+    step_cost_mm : float
+        Cost of each planned step up to the last one in the sand, in mm of goal-area error.
+    stop_tol_mm : float
+        The planner lifts out and stops once its best candidate beats lifting out now by less
+        than this [mm of goal-area error].
+    max_steps : int
+        Episode length cap [steps]; the tool is lifted out before it.
+    """
+
+    preset: Preset = "default"
+    horizon: int | None = None
+    samples: int | None = None
+    iters: int | None = None
+    elites: int | None = None
+    init_std: float = 0.5
+    min_std: float = 0.05
+    smoothing: float = 0.1
+    outside_weight: float = 0.05
+    step_cost_mm: float = 0.0
+    stop_tol_mm: float = 0.02
+    max_steps: int = 40
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ConfigError(f"preset must be one of {', '.join(PRESETS)}, got {self.preset!r}")
+        for name, value in PRESETS[self.preset].items():
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, value)
+        checks = [
+            (self.horizon >= 1, f"horizon must be >= 1 step, got {self.horizon}"),
+            (self.samples >= 4, f"samples must be >= 4, got {self.samples}"),
+            (self.iters >= 1, f"iters must be >= 1, got {self.iters}"),
+            (
+                1 <= self.elites <= self.samples,
+                f"elites must lie in [1, samples = {self.samples}], got {self.elites}",
+            ),
+            (self.init_std > 0, f"init_std must be > 0, got {self.init_std}"),
+            (0 < self.min_std <= self.init_std, "min_std must lie in (0, init_std]"),
+            (0 <= self.smoothing < 1, f"smoothing must lie in [0, 1), got {self.smoothing}"),
+            (self.outside_weight >= 0, "outside_weight must be >= 0"),
+            (self.step_cost_mm >= 0, "step_cost_mm must be >= 0"),
+            (self.stop_tol_mm >= 0, "stop_tol_mm must be >= 0"),
+            (self.max_steps >= 2, f"max_steps must be >= 2, got {self.max_steps}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigError(message)
+
+    @property
+    def rollouts_per_decision(self) -> int:
+        """Simulated steps per box and decision: candidates x iterations x (horizon + lift)."""
+        return self.samples * self.iters * (self.horizon + 1)
+
+    def describe(self) -> str:
+        """``key=value`` of every field, for reports."""
+        return ",".join(f"{f.name}={getattr(self, f.name)}" for f in fields(self))

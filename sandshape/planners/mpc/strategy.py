@@ -1,0 +1,212 @@
+"""``MpcStrategy``: receding-horizon cross-entropy planning on copies of the true sand boxes.
+
+Why the cross-entropy method over end-effector increments
+---------------------------------------------------------
+The sand's response to a move is not smooth: a berm spills over once it passes the angle of
+repose, a trench wall slides back once the tool has passed. Gradients of the shaping distance
+through the simulator are of little use, and MPPI's exponential weighting needs a temperature
+that matches the cost scale of each goal. CEM only ranks candidates (refit to the best
+``elites``), so one setting works for a 4 x 4 cm rectangle and a 10 cm fresco alike, and it
+keeps several modes apart (which edge of the goal to push a berm over) until one wins.
+Planning over the environment's own action (increments of at most 4 cm per axis) rather than
+stroke primitives lets every candidate blend press, drag and lift within a step, and lets the
+executed first action be exactly what was evaluated; a goal-seeking proposal (straight to the
+goal cells with the most sand left to remove, at goal depth) stands in for what primitives
+would give, among the random samples.
+
+Each decision
+-------------
+1. Copy the current boxes (``SandSim.get_state``) ``K`` times each into one simulator of
+   ``n * K`` boxes, on the planner's nominal sand model.
+2. For ``iters`` iterations, sample ``K`` sequences of ``horizon`` actions around the mean
+   (the previous plan shifted by one step, the warm start), roll them out followed by a lift
+   out of the sand, score them (:mod:`sandshape.planners.mpc.model`), refit mean and deviation
+   to the ``elites`` best. The mean, the goal-seeking proposal and a pure lift are candidates
+   too.
+3. Execute the first action of the best sequence found. If the best beats lifting out now by
+   less than ``stop_tol_mm``, lift out instead and stop for good (the episode's remaining steps
+   hold the tool above the sand).
+
+All boxes plan together (arrays ``(n, K, horizon, 3)``); each episode's noise comes from its
+own generator, so a box plans the same alone or in any batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy import ndimage
+
+from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.planners.mpc.config import MpcConfig
+from sandshape.planners.mpc.model import RolloutModel, Workspace
+from sandshape.sim import SimState
+
+LIFT = np.array([0.0, 0.0, 1.0])
+"""The lift action: straight up at full speed."""
+
+LIFT_RESERVE = 2
+"""Steps kept at the end of an episode to lift out (8 cm at 4 cm per step clears any berm)."""
+
+
+def seek_goal(
+    pos: np.ndarray,
+    heights: np.ndarray,
+    goals: np.ndarray,
+    masks: np.ndarray,
+    horizon: int,
+    max_delta: float,
+    cell_size: float,
+    footprint: tuple[int, int],
+) -> np.ndarray:
+    """Actions ``(n, horizon, 3)`` straight to where the most sand is left to remove.
+
+    The target is the footprint-sized window of goal cells holding the largest excess
+    ``h_c - h_g`` (nearest to the tool on ties), with the tool bottom at the window's mean
+    goal height; once there the tool stays.
+    """
+    n = pos.shape[0]
+    excess = np.where(masks, np.maximum(heights - goals, 0.0), 0.0)
+    size = (1, *footprint)
+    window = ndimage.uniform_filter(excess, size=size, mode="constant")
+    depth = ndimage.uniform_filter(np.where(masks, goals, 0.0), size=size, mode="constant")
+    share = ndimage.uniform_filter(masks.astype(float), size=size, mode="constant")
+    rows, cols = heights.shape[1:]
+    ys = (np.arange(rows)[None, :, None] + 0.5) * cell_size
+    xs = (np.arange(cols)[None, None, :] + 0.5) * cell_size
+    # a footprint of even size is centred between cells: shift the window centre by half a cell
+    ys = ys - (1 - footprint[0] % 2) * cell_size / 2
+    xs = xs - (1 - footprint[1] % 2) * cell_size / 2
+    dist = np.hypot(xs - pos[:, 0, None, None], ys - pos[:, 1, None, None])
+    score = window - 1e-9 * dist
+    flat = score.reshape(n, -1).argmax(axis=1)
+    r, c = np.unravel_index(flat, (rows, cols))
+    b = np.arange(n)
+    z = depth[b, r, c] / np.maximum(share[b, r, c], 1e-12)
+    target = np.column_stack([xs[0, 0, c], ys[0, r, 0], z])
+    actions = np.zeros((n, horizon, 3))
+    position = pos.copy()
+    for t in range(horizon):
+        actions[:, t] = np.clip((target - position) / max_delta, -1.0, 1.0)
+        position = position + actions[:, t] * max_delta
+    return actions
+
+
+class MpcStrategy(Strategy):
+    """Sampling-based model-predictive control on the simulator itself (see module docstring).
+
+    Needs the true simulator state: the harness calls :meth:`bind_sim` before :meth:`reset`.
+
+    Parameters
+    ----------
+    config : MpcConfig, optional
+        Planning budget and costs.
+    """
+
+    name = "mpc"
+    config_class = MpcConfig
+
+    def __init__(self, config: MpcConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or MpcConfig()
+        self._get_state: Callable[[], SimState] | None = None
+        self.decisions = 0
+        """Planning decisions taken (summed over boxes) since the last reset."""
+
+    def bind_sim(self, get_state: Callable[[], SimState]) -> None:
+        self._get_state = get_state
+
+    def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
+        if self._get_state is None:
+            raise RuntimeError("MpcStrategy needs the simulator: call bind_sim before reset")
+        cfg, env = self.config, batch.config
+        self._env = env
+        self._goals = batch.goals
+        self._masks = batch.goal_masks
+        self._rngs = batch.rngs
+        self._workspace = Workspace.of(batch.goals, batch.goal_masks, env)
+        self._model = RolloutModel(env, cfg.outside_weight, cfg.step_cost_mm)
+        self._mean = np.full((batch.size, cfg.horizon, 3), np.nan)
+        self._stopped = np.zeros(batch.size, dtype=bool)
+        self._entered = np.zeros(batch.size, dtype=bool)
+        self._t = 0
+        self.decisions = 0
+        self.horizon = np.full(batch.size, cfg.max_steps, dtype=np.int64)
+
+    @property
+    def stopped(self) -> np.ndarray:
+        """``(B,)`` bool: the planner has lifted out for good."""
+        return self._stopped.copy()
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        state = self._get_state()
+        pos = state.tool_pos
+        top = self._workspace.high[:, 2]
+        # no stop on the way in: out of reach of the horizon, no candidate improves anything
+        self._entered |= (pos[:, 2] < self._env.sand.h0) | ~self._masks.any(axis=(1, 2))
+        if self._t >= self.config.max_steps - LIFT_RESERVE:
+            self._stopped[:] = True
+        self._t += 1
+        active = np.flatnonzero(~self._stopped)
+        actions = np.zeros((pos.shape[0], 3))
+        if active.size:
+            chosen, stop = self._plan(state.select(active), pos[active], active)
+            actions[active] = chosen
+            self._stopped[active[stop & self._entered[active]]] = True
+        lift = np.clip((top - pos[:, 2]) / self._env.max_delta, 0.0, 1.0)
+        actions[self._stopped] = LIFT * lift[self._stopped, None]
+        return actions
+
+    def _plan(
+        self, state: SimState, pos: np.ndarray, index: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """First actions ``(n, 3)`` for the boxes ``index`` and whether each stops ``(n,)``."""
+        cfg, env = self.config, self._env
+        n, k, h = index.size, cfg.samples, cfg.horizon
+        goals, masks = self._goals[index], self._masks[index]
+        workspace = self._workspace.take(index)
+        sand = env.sand
+        footprint = (
+            max(round(sand.tool_size[1] / sand.cell_size), 1),
+            max(round(sand.tool_size[0] / sand.cell_size), 1),
+        )
+        proposal = seek_goal(
+            pos, state.heights, goals, masks, h, env.max_delta, sand.cell_size, footprint
+        )
+        mean = self._mean[index]
+        fresh = np.isnan(mean[:, 0, 0])
+        mean[fresh] = proposal[fresh]
+        std = np.full((n, h, 3), cfg.init_std)
+        # one draw per episode and decision, from the episode's own generator
+        noise = np.stack([self._rngs[b].standard_normal((cfg.iters, k, h, 3)) for b in index])
+        best_cost = np.full(n, np.inf)
+        best = np.zeros((n, h, 3))
+        rows = np.arange(n)
+        lift_cost = None
+        for it in range(cfg.iters):
+            candidates = np.clip(mean[:, None] + std[:, None] * noise[:, it], -1.0, 1.0)
+            candidates[:, 0] = np.clip(mean, -1.0, 1.0)
+            if it == 0:
+                candidates[:, 1] = proposal
+                candidates[:, 2] = LIFT
+            cost = self._model.costs(state, pos, candidates, goals, masks, workspace)
+            if it == 0:
+                lift_cost = cost[:, 2].copy()
+            order = np.argsort(cost, axis=1, kind="stable")
+            top = order[:, 0]
+            improved = cost[rows, top] < best_cost
+            best_cost[improved] = cost[rows, top][improved]
+            best[improved] = candidates[rows, top][improved]
+            elites = np.take_along_axis(candidates, order[:, : cfg.elites, None, None], axis=1)
+            keep = cfg.smoothing
+            mean = keep * mean + (1 - keep) * elites.mean(axis=1)
+            std = np.maximum(keep * std + (1 - keep) * elites.std(axis=1), cfg.min_std)
+        self.decisions += n
+        stop = best_cost > lift_cost - cfg.stop_tol_mm
+        # warm start: the best plan shifted by one step, its last action repeated
+        self._mean[index] = np.concatenate([best[:, 1:], best[:, -1:]], axis=1)
+        first = best[:, 0]
+        # the executed command keeps the tool inside the planner's workspace
+        target = np.clip(pos + first * env.max_delta, workspace.low, workspace.high)
+        return (target - pos) / env.max_delta, stop
