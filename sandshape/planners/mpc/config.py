@@ -51,6 +51,8 @@ class MpcConfig:
     stop_tol_mm : float
         The planner lifts out and stops once its best candidate beats lifting out now by less
         than this [mm of goal-area error].
+    overdig : float
+        How far below the deepest goal height the tool may go [m].
     max_steps : int
         Episode length cap [steps]; the tool is lifted out before it.
     """
@@ -66,6 +68,7 @@ class MpcConfig:
     outside_weight: float = 0.05
     step_cost_mm: float = 0.0
     stop_tol_mm: float = 0.02
+    overdig: float = 0.06
     max_steps: int = 40
 
     def __post_init__(self) -> None:
@@ -88,6 +91,7 @@ class MpcConfig:
             (self.outside_weight >= 0, "outside_weight must be >= 0"),
             (self.step_cost_mm >= 0, "step_cost_mm must be >= 0"),
             (self.stop_tol_mm >= 0, "stop_tol_mm must be >= 0"),
+            (self.overdig >= 0, f"overdig must be >= 0 m, got {self.overdig}"),
             (self.max_steps >= 2, f"max_steps must be >= 2, got {self.max_steps}"),
         ]
         for ok, message in checks:

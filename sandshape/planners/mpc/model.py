@@ -20,21 +20,24 @@ from sandshape.sim import SandSim, SimState
 class Workspace:
     """Where the planner lets the tool go, per box ``(n, 3)`` [m].
 
-    ``x, y`` keep the whole footprint inside the box; ``z`` runs from the deepest goal height
-    (deeper only digs damage) up to the environment's workspace top.
+    ``x, y`` keep the whole footprint inside the box; ``z`` runs from ``overdig`` below the
+    deepest goal height (deeper only digs damage; a little deeper pays, because trench walls
+    slide back into the cut) up to the environment's workspace top.
     """
 
     low: np.ndarray
     high: np.ndarray
 
     @classmethod
-    def of(cls, goals: np.ndarray, masks: np.ndarray, config: EnvConfig) -> Workspace:
+    def of(
+        cls, goals: np.ndarray, masks: np.ndarray, config: EnvConfig, overdig: float
+    ) -> Workspace:
         sand = config.sand
         n = goals.shape[0]
         half = np.asarray(sand.tool_size) / 2
         box = np.asarray(sand.box_size)
         deepest = np.where(masks, goals, sand.h0).min(axis=(1, 2))
-        low = np.column_stack([np.full((n, 2), half), deepest])
+        low = np.column_stack([np.full((n, 2), half), np.maximum(deepest - overdig, 0.0)])
         high = np.column_stack(
             [np.broadcast_to(box - half, (n, 2)), np.full(n, config.workspace_height)]
         )

@@ -46,6 +46,9 @@ from sandshape.sim import SimState
 LIFT = np.array([0.0, 0.0, 1.0])
 """The lift action: straight up at full speed."""
 
+TRAVEL_CLEARANCE = 0.005
+"""Height of the goal-seeking proposal's approach above the highest sand [m]."""
+
 LIFT_RESERVE = 2
 """Steps kept at the end of an episode to lift out (8 cm at 4 cm per step clears any berm)."""
 
@@ -59,12 +62,15 @@ def seek_goal(
     max_delta: float,
     cell_size: float,
     footprint: tuple[int, int],
+    clearance: float,
 ) -> np.ndarray:
-    """Actions ``(n, horizon, 3)`` straight to where the most sand is left to remove.
+    """Actions ``(n, horizon, 3)`` to where the most sand is left to remove.
 
     The target is the footprint-sized window of goal cells holding the largest excess
     ``h_c - h_g`` (nearest to the tool on ties), with the tool bottom at the window's mean
-    goal height; once there the tool stays.
+    goal height. The tool travels at ``clearance`` above the highest sand [m] (or higher, if it
+    is already) and only sinks over the target, so the approach digs nothing on the way; once
+    there it stays.
     """
     n = pos.shape[0]
     excess = np.where(masks, np.maximum(heights - goals, 0.0), 0.0)
@@ -73,22 +79,25 @@ def seek_goal(
     depth = ndimage.uniform_filter(np.where(masks, goals, 0.0), size=size, mode="constant")
     share = ndimage.uniform_filter(masks.astype(float), size=size, mode="constant")
     rows, cols = heights.shape[1:]
-    ys = (np.arange(rows)[None, :, None] + 0.5) * cell_size
-    xs = (np.arange(cols)[None, None, :] + 0.5) * cell_size
     # a footprint of even size is centred between cells: shift the window centre by half a cell
-    ys = ys - (1 - footprint[0] % 2) * cell_size / 2
-    xs = xs - (1 - footprint[1] % 2) * cell_size / 2
-    dist = np.hypot(xs - pos[:, 0, None, None], ys - pos[:, 1, None, None])
-    score = window - 1e-9 * dist
-    flat = score.reshape(n, -1).argmax(axis=1)
+    ys = (np.arange(rows) + 0.5 - (1 - footprint[0] % 2) / 2) * cell_size
+    xs = (np.arange(cols) + 0.5 - (1 - footprint[1] % 2) / 2) * cell_size
+    dist = np.hypot(
+        xs[None, None, :] - pos[:, 0, None, None], ys[None, :, None] - pos[:, 1, None, None]
+    )
+    flat = (window - 1e-9 * dist).reshape(n, -1).argmax(axis=1)
     r, c = np.unravel_index(flat, (rows, cols))
     b = np.arange(n)
-    z = depth[b, r, c] / np.maximum(share[b, r, c], 1e-12)
-    target = np.column_stack([xs[0, 0, c], ys[0, r, 0], z])
+    target = np.column_stack([xs[c], ys[r], depth[b, r, c] / np.maximum(share[b, r, c], 1e-12)])
+    travel = np.maximum(heights.max(axis=(1, 2)) + clearance, pos[:, 2])
     actions = np.zeros((n, horizon, 3))
     position = pos.copy()
     for t in range(horizon):
-        actions[:, t] = np.clip((target - position) / max_delta, -1.0, 1.0)
+        step = np.clip((target[:, :2] - position[:, :2]) / max_delta, -1.0, 1.0)
+        arrives = np.abs(target[:, :2] - position[:, :2] - step * max_delta).max(axis=1) < 1e-9
+        z = np.where(arrives, target[:, 2], travel)
+        actions[:, t, :2] = step
+        actions[:, t, 2] = np.clip((z - position[:, 2]) / max_delta, -1.0, 1.0)
         position = position + actions[:, t] * max_delta
     return actions
 
@@ -125,7 +134,7 @@ class MpcStrategy(Strategy):
         self._goals = batch.goals
         self._masks = batch.goal_masks
         self._rngs = batch.rngs
-        self._workspace = Workspace.of(batch.goals, batch.goal_masks, env)
+        self._workspace = Workspace.of(batch.goals, batch.goal_masks, env, cfg.overdig)
         self._model = RolloutModel(env, cfg.outside_weight, cfg.step_cost_mm)
         self._mean = np.full((batch.size, cfg.horizon, 3), np.nan)
         self._stopped = np.zeros(batch.size, dtype=bool)
@@ -172,7 +181,15 @@ class MpcStrategy(Strategy):
             max(round(sand.tool_size[0] / sand.cell_size), 1),
         )
         proposal = seek_goal(
-            pos, state.heights, goals, masks, h, env.max_delta, sand.cell_size, footprint
+            pos,
+            state.heights,
+            goals,
+            masks,
+            h,
+            env.max_delta,
+            sand.cell_size,
+            footprint,
+            TRAVEL_CLEARANCE,
         )
         mean = self._mean[index]
         fresh = np.isnan(mean[:, 0, 0])
@@ -186,13 +203,14 @@ class MpcStrategy(Strategy):
         lift_cost = None
         for it in range(cfg.iters):
             candidates = np.clip(mean[:, None] + std[:, None] * noise[:, it], -1.0, 1.0)
+            # on ties the earlier candidate wins: the plan, then the proposal, the lift last
             candidates[:, 0] = np.clip(mean, -1.0, 1.0)
             if it == 0:
                 candidates[:, 1] = proposal
-                candidates[:, 2] = LIFT
+                candidates[:, -1] = LIFT
             cost = self._model.costs(state, pos, candidates, goals, masks, workspace)
             if it == 0:
-                lift_cost = cost[:, 2].copy()
+                lift_cost = cost[:, -1].copy()
             order = np.argsort(cost, axis=1, kind="stable")
             top = order[:, 0]
             improved = cost[rows, top] < best_cost
@@ -204,9 +222,12 @@ class MpcStrategy(Strategy):
             std = np.maximum(keep * std + (1 - keep) * elites.std(axis=1), cfg.min_std)
         self.decisions += n
         stop = best_cost > lift_cost - cfg.stop_tol_mm
+        # before the tool has been in the sand, nothing in reach may improve yet: approach
+        approach = stop & ~self._entered[index]
+        best[approach] = proposal[approach]
         # warm start: the best plan shifted by one step, its last action repeated
         self._mean[index] = np.concatenate([best[:, 1:], best[:, -1:]], axis=1)
         first = best[:, 0]
         # the executed command keeps the tool inside the planner's workspace
         target = np.clip(pos + first * env.max_delta, workspace.low, workspace.high)
-        return (target - pos) / env.max_delta, stop
+        return np.clip((target - pos) / env.max_delta, -1.0, 1.0), stop

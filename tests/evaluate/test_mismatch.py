@@ -1,0 +1,97 @@
+import numpy as np
+import pytest
+
+from sandshape.env import EnvConfig
+from sandshape.errors import ConfigError
+from sandshape.evaluate import EvalConfig, evaluate
+from sandshape.evaluate.harness import episode_metrics, mismatched_rollout
+from sandshape.evaluate.mismatch import MismatchConfig, episode_world, noisy_bed, perturb_sand
+from sandshape.goals import goal_mask
+from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.sim.config import SandConfig
+
+SAND = SandConfig()
+
+
+def test_repose_and_scaled_parameters_move_by_the_full_amount_in_both_directions():
+    mismatch = MismatchConfig(scaled=("relax_tol",))
+    draws = [perturb_sand(SAND, np.random.default_rng(i), mismatch) for i in range(40)]
+    repose = np.array([d.repose_angle_deg for d in draws])
+    factor = np.array([d.relax_tol for d in draws]) / SAND.relax_tol
+    np.testing.assert_allclose(np.abs(repose - SAND.repose_angle_deg), 2.0)
+    np.testing.assert_allclose(np.abs(factor - 1.0), 0.2)
+    assert (repose > 30).any() and (repose < 30).any()
+    assert (factor > 1).any() and (factor < 1).any()
+    # everything else is the nominal model
+    assert {d.grid_shape for d in draws} == {SAND.grid_shape}
+    assert {d.cell_size for d in draws} == {SAND.cell_size}
+
+
+def test_noisy_bed_is_small_gaussian_noise_well_inside_the_angle_of_repose():
+    bed = noisy_bed(SAND, np.random.default_rng(0), MismatchConfig(bed_noise=0.5e-3))
+    assert bed.shape == SAND.grid_shape
+    assert abs(bed.mean() - SAND.h0) < 1e-4
+    assert 0.4e-3 < bed.std() < 0.6e-3
+    assert np.abs(bed - SAND.h0).max() <= 1.5e-3 + 1e-12
+    slopes = np.abs(np.diff(bed, axis=0)).max(), np.abs(np.diff(bed, axis=1)).max()
+    assert max(slopes) < 0.5 * SAND.max_step_orthogonal
+
+
+def test_each_episode_has_its_own_world_the_same_for_every_call():
+    a = episode_world(0, 3, SAND, MismatchConfig())
+    b = episode_world(0, 3, SAND, MismatchConfig())
+    assert a[0] == b[0]
+    np.testing.assert_array_equal(a[1], b[1])
+    assert not np.array_equal(episode_world(0, 4, SAND, MismatchConfig())[1], a[1])
+
+
+def test_unknown_parameters_and_impossible_amounts_are_config_errors():
+    with pytest.raises(ConfigError, match="unknown SandConfig"):
+        MismatchConfig(scaled=("grain_size",))
+    with pytest.raises(ConfigError):
+        MismatchConfig(relative=1.5)
+
+
+def test_mismatched_evaluation_is_paired_batch_independent_and_differs_from_nominal(small_goals):
+    mismatch = MismatchConfig()
+    nominal = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1))
+    off = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, mismatch=mismatch))
+    small = evaluate(
+        "bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, batch_size=2, mismatch=mismatch)
+    )
+    for method in ("bcpp", "rand"):
+        values = off.results[method].values
+        np.testing.assert_array_equal(
+            values["goal_index"], nominal.results[method].values["goal_index"]
+        )
+        np.testing.assert_array_equal(
+            values["height_diff_mm"], small.results[method].values["height_diff_mm"]
+        )
+        assert not np.array_equal(
+            values["height_diff_mm"], nominal.results[method].values["height_diff_mm"]
+        )
+    assert off.results["bcpp"].values["changed_pct"].mean() > 90.0
+
+
+class Idle(Strategy):
+    """Holds the tool where it starts, above the sand."""
+
+    def reset(self, batch, obs):
+        self.horizon = np.full(batch.size, 5)
+
+    def act(self, obs):
+        return np.zeros((obs["ee_pos"].shape[0], 3))
+
+
+def test_changed_counts_from_the_noisy_start_bed_so_noise_alone_changes_nothing():
+    env = EnvConfig()
+    goals = np.full((3, 32, 32), env.sand.h0)
+    goals[:, 12:18, 12:18] -= 0.01
+    masks = goal_mask(goals, env.sand.h0)
+    rngs = tuple(np.random.default_rng(i) for i in range(3))
+    batch = EpisodeBatch(goals, masks, np.tile([0.16, 0.16, 0.1], (3, 1)), env, rngs)
+    result = mismatched_rollout(Idle(), batch, np.arange(3), 0, MismatchConfig())
+    values = episode_metrics(batch, result)
+    assert (np.abs(result.start - env.sand.h0).max(axis=(1, 2)) > 1e-4).all()
+    np.testing.assert_array_equal(result.final, result.start)
+    np.testing.assert_array_equal(values["changed_pct"], 0.0)
