@@ -200,23 +200,30 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
     }
 
 
-def run_episodes(
-    method: str, goals: GoalSet, episodes: np.ndarray, config: EvalConfig, env_config: EnvConfig
-) -> MethodResult:
-    """Run ``method`` on the given paired episode indices as one batch."""
-    start_time = time.perf_counter()
-    specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
+def episode_batch(
+    method: str, goals: GoalSet, episodes: np.ndarray, seed: int, env_config: EnvConfig
+) -> EpisodeBatch:
+    """The paired episodes ``episodes`` of an evaluation with ``seed``, as ``method`` gets them."""
+    specs = [paired_episode(seed, int(k), len(goals), env_config) for k in episodes]
     placed = np.stack([placed_goal(goals, spec, env_config) for spec in specs])
-    rngs = tuple(
-        np.random.default_rng([config.seed, int(k), method_rng_key(method)]) for k in episodes
-    )
-    batch = EpisodeBatch(
+    rngs = tuple(np.random.default_rng([seed, int(k), method_rng_key(method)]) for k in episodes)
+    return EpisodeBatch(
         placed,
         goal_mask(placed, env_config.sand.h0),
         np.stack([s.ee_start for s in specs]),
         env_config,
         rngs,
     )
+
+
+def run_episodes(
+    method: str, goals: GoalSet, episodes: np.ndarray, config: EvalConfig, env_config: EnvConfig
+) -> MethodResult:
+    """Run ``method`` on the given paired episode indices as one batch."""
+    start_time = time.perf_counter()
+    specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
+    batch = episode_batch(method, goals, episodes, config.seed, env_config)
+    placed = batch.goals
     if config.mismatch is None:
         result = rollout(make_strategy(method), batch)
     else:
