@@ -21,6 +21,10 @@ from sandshape.sim.config import SandConfig
 MISMATCH_KEY = zlib.crc32(b"mismatch")
 """Third entry of an episode's perturbation seed ``[seed, episode, MISMATCH_KEY]``."""
 
+UPPER_BOUNDS = {"press_rim_fraction": 1.0}
+"""Parameters that cannot exceed a bound: a rim fraction above 1 would make sand. A draw past
+the bound is reflected to the other direction (1 is perturbed to 0.8, never 1.2)."""
+
 
 @dataclass(frozen=True)
 class MismatchConfig:
@@ -61,7 +65,10 @@ def perturb_sand(
     signs = rng.choice([-1.0, 1.0], size=1 + len(mismatch.scaled))
     changes = {"repose_angle_deg": config.repose_angle_deg + signs[0] * mismatch.repose_deg}
     for sign, name in zip(signs[1:], mismatch.scaled, strict=True):
-        changes[name] = getattr(config, name) * (1.0 + sign * mismatch.relative)
+        value = getattr(config, name) * (1.0 + sign * mismatch.relative)
+        if value > UPPER_BOUNDS.get(name, np.inf):
+            value = getattr(config, name) * (1.0 - sign * mismatch.relative)
+        changes[name] = value
     return dataclasses.replace(config, **changes)
 
 

@@ -71,7 +71,9 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     console = console or Console()
     n = evaluation.config.episodes
     first = evaluation.methods[0].upper()
-    console.print(render_table(evaluation, f"{n} paired episodes, seed {evaluation.config.seed}"))
+    world = ", perturbed sand (model mismatch)" if evaluation.config.mismatch else ""
+    title = f"{n} paired episodes, seed {evaluation.config.seed}{world}"
+    console.print(render_table(evaluation, title))
     families = family_of_episodes(evaluation)
     for family in sorted(set(families.tolist())):
         subset = np.flatnonzero(families == family)

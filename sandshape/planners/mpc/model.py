@@ -15,6 +15,13 @@ from sandshape.env import rewards as rw
 from sandshape.env.config import EnvConfig
 from sandshape.sim import SandSim, SimState
 
+EXIT_STEPS = 3
+"""Consecutive steps out of the sand after which an execution counts as ended (the paper's
+Execution metric); the planner never comes back after that many."""
+
+LIFT = np.array([0.0, 0.0, 1.0])
+"""The lift action: straight up at full speed."""
+
 
 @dataclass(frozen=True)
 class Workspace:
@@ -93,8 +100,13 @@ class RolloutModel:
         goals: np.ndarray,
         masks: np.ndarray,
         workspace: Workspace,
+        out_steps: np.ndarray,
+        entered: np.ndarray,
     ) -> np.ndarray:
         """Cost of every candidate, ``(n, K)``.
+
+        A candidate that stays out of the sand for ``EXIT_STEPS - 1`` steps after having been
+        in has ended its work (the planner's own rule): from then on it lifts straight out.
 
         Parameters
         ----------
@@ -108,6 +120,10 @@ class RolloutModel:
             ``(n, H, W)`` goal heights [m] and goal areas.
         workspace : Workspace
             Bounds of the ``n`` boxes.
+        out_steps : numpy.ndarray
+            ``(n,)`` consecutive steps each tool has been out of the sand until now.
+        entered : numpy.ndarray
+            ``(n,)`` bool, whether each tool has been in the sand since the episode began.
         """
         n, k, horizon, _ = actions.shape
         sim = self._simulator(n * k)
@@ -116,11 +132,19 @@ class RolloutModel:
         high = np.repeat(workspace.high, k, axis=0)
         flat = actions.reshape(n * k, horizon, 3)
         position = np.repeat(pos, k, axis=0)
+        out = np.repeat(out_steps, k)
+        inside = np.repeat(entered, k)
+        done = inside & (out >= EXIT_STEPS - 1)
         last_in_sand = np.zeros(n * k)
         for t in range(horizon):
-            position = np.clip(position + flat[:, t] * self.config.max_delta, low, high)
+            step = np.where(done[:, None], LIFT, flat[:, t])
+            position = np.clip(position + step * self.config.max_delta, low, high)
             sim.step(position)
-            last_in_sand = np.where(sim.immersed(), t + 1, last_in_sand)
+            in_sand = sim.immersed()
+            inside |= in_sand
+            out = np.where(in_sand, 0, out + 1)
+            last_in_sand = np.where(in_sand & ~done, t + 1, last_in_sand)
+            done |= inside & (out >= EXIT_STEPS - 1)
         # what stays if the tool leaves now: one straight lift to the top of the workspace
         position[:, 2] = high[:, 2]
         sim.step(position)

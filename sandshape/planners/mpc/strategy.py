@@ -40,11 +40,8 @@ from scipy import ndimage
 
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.mpc.config import MpcConfig
-from sandshape.planners.mpc.model import RolloutModel, Workspace
-from sandshape.sim import SimState
-
-LIFT = np.array([0.0, 0.0, 1.0])
-"""The lift action: straight up at full speed."""
+from sandshape.planners.mpc.model import EXIT_STEPS, LIFT, RolloutModel, Workspace
+from sandshape.sim import SandSim, SimState
 
 TRAVEL_CLEARANCE = 0.005
 """Height of the goal-seeking proposal's approach above the highest sand [m]."""
@@ -139,6 +136,9 @@ class MpcStrategy(Strategy):
         self._mean = np.full((batch.size, cfg.horizon, 3), np.nan)
         self._stopped = np.zeros(batch.size, dtype=bool)
         self._entered = np.zeros(batch.size, dtype=bool)
+        self._out = np.zeros(batch.size, dtype=np.int64)
+        # a copy of the true boxes, only to ask whether each tool is in the sand
+        self._probe = SandSim(env.sand, batch_size=batch.size)
         self._t = 0
         self.decisions = 0
         self.horizon = np.full(batch.size, cfg.max_steps, dtype=np.int64)
@@ -152,8 +152,14 @@ class MpcStrategy(Strategy):
         state = self._get_state()
         pos = state.tool_pos
         top = self._workspace.high[:, 2]
+        self._probe.set_state(state)
+        in_sand = self._probe.immersed()
         # no stop on the way in: out of reach of the horizon, no candidate improves anything
-        self._entered |= (pos[:, 2] < self._env.sand.h0) | ~self._masks.any(axis=(1, 2))
+        self._entered |= in_sand | ~self._masks.any(axis=(1, 2))
+        self._out = np.where(in_sand, 0, self._out + 1)
+        # out of the sand for EXIT_STEPS - 1 steps since it was in: one more would end the
+        # execution as the evaluation counts it, so coming back later is not allowed
+        self._stopped |= self._entered & (self._out >= EXIT_STEPS - 1)
         if self._t >= self.config.max_steps - LIFT_RESERVE:
             self._stopped[:] = True
         self._t += 1
@@ -208,7 +214,16 @@ class MpcStrategy(Strategy):
             if it == 0:
                 candidates[:, 1] = proposal
                 candidates[:, -1] = LIFT
-            cost = self._model.costs(state, pos, candidates, goals, masks, workspace)
+            cost = self._model.costs(
+                state,
+                pos,
+                candidates,
+                goals,
+                masks,
+                workspace,
+                self._out[index],
+                self._entered[index],
+            )
             if it == 0:
                 lift_cost = cost[:, -1].copy()
             order = np.argsort(cost, axis=1, kind="stable")
