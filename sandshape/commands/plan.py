@@ -1,4 +1,4 @@
-"""``sandshape plan``: a B-CPP coverage plan for one goal, optionally simulated."""
+"""``sandshape plan``: a B-CPP coverage plan for one goal, optionally simulated; or an MPC run."""
 
 from __future__ import annotations
 
@@ -43,6 +43,11 @@ def plan(
         "--plot",
         help="PNG of goal, result and difference (with --simulate) or of the planned path.",
     ),
+    method: str = typer.Option(
+        "bcpp",
+        "--method",
+        help="bcpp (plan offline) or mpc (plans on the sand as it goes; needs --simulate).",
+    ),
 ) -> None:
     """Plan B-CPP for a goal: regions, waypoints, path length and expected steps."""
     import numpy as np
@@ -54,6 +59,10 @@ def plan(
     from sandshape.planners import plan_bcpp
     from sandshape.sim.config import SandConfig
 
+    if method not in ("bcpp", "mpc"):
+        raise ConfigError(f"--method must be bcpp or mpc, got {method!r}")
+    if method == "mpc" and not simulate:
+        raise ConfigError("method mpc plans on the sand as it goes: add --simulate")
     target = load_goal(goal, index=index)
     sand = SandConfig(grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0)
     env = EnvConfig(sand=sand)
@@ -61,6 +70,9 @@ def plan(
     origin = np.array(
         parse_point(start) if start else (box_x / 2, box_y / 2, sand.h0 + env.start_clearance)
     )
+    if method == "mpc":
+        _simulate_mpc(target, env, origin, out, plot, Console())
+        return
     coverage = plan_bcpp(target.heights, target.mask(), origin, sand)
     console = Console()
     table = Table(title=f"B-CPP plan for {goal.name} ({target.family})")
@@ -122,3 +134,42 @@ def _simulate(target, env, origin, plot, console) -> None:
             config=env.sand,
         )
         console.print(f"before/after/goal plot written to {plot}")
+
+
+def _simulate_mpc(target, env, origin, out, plot, console) -> None:
+    """Run MPC on the goal, write the executed path (JSON) and plot it over the final heights."""
+    import numpy as np
+
+    from sandshape.evaluate.harness import episode_metrics, rollout
+    from sandshape.planners.base import EpisodeBatch
+    from sandshape.planners.mpc import MpcStrategy
+
+    batch = EpisodeBatch(
+        target.heights[None], target.mask()[None], origin[None], env, (np.random.default_rng(0),)
+    )
+    strategy = MpcStrategy()
+    result = rollout(strategy, batch)
+    values = episode_metrics(batch, result)
+    path = np.stack(strategy.trace)[:, 0]
+    executed = int(values["execution_steps"][0])
+    console.print(
+        f"MPC: Height Diff {values['height_diff_mm'][0]:.2f} mm, "
+        f"Changed {values['changed_pct'][0]:.1f} %, Execution {executed} steps"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    record = {
+        "frame": "box corner, x = columns, y = rows, z above the floor",
+        "units": "m",
+        "method": "mpc",
+        "start": origin.tolist(),
+        "executed_path": path[: executed + 1].tolist(),
+        "execution_steps": executed,
+    }
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    console.print(f"executed path written to {out}")
+    if plot:
+        from sandshape.viz import plot_plan
+
+        title = "executed MPC path over the final heights"
+        plot_plan(result.final[0], path[1 : executed + 1], origin, env.sand, plot, title=title)
+        console.print(f"path plot written to {plot}")

@@ -91,6 +91,10 @@ def test_stops_by_itself_and_leaves_the_sand(shipped):
     assert (executed > 0).all()
     assert (executed < SMALL.max_steps - 5).all(), executed
     assert not result.in_sand[:, -3:].any()
+    # once out for the Execution metric's three steps, it never comes back: the metric counts
+    # all of its work
+    steps = np.arange(1, result.in_sand.shape[1] + 1)
+    np.testing.assert_array_equal(np.where(result.in_sand, steps, 0).max(axis=1), executed)
 
 
 def test_deterministic_for_a_seed_and_the_same_alone_or_in_a_batch(shipped):
@@ -173,3 +177,32 @@ def test_goal_area_error_reads_like_height_diff_without_piles():
     heights[0, 20, 20] = H0 + 0.01  # a pile outside costs nothing here
     heights[0, 21, 21] = H0 - 0.0016  # a dip outside does: 1.6 mm over 16 goal cells
     np.testing.assert_allclose(goal_area_error_mm(goals, heights, masks, H0), [4.1])
+
+
+def test_plan_command_runs_mpc_and_plots_the_executed_path(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from sandshape.cli import app
+
+    goal = np.full((32, 32), H0)
+    goal[12:18, 12:17] = H0 - 0.005  # one step, within the angle of repose
+    np.save(tmp_path / "goal.npy", goal)
+    runner = CliRunner()
+    args = [
+        "plan",
+        str(tmp_path / "goal.npy"),
+        "--method",
+        "mpc",
+        "--out",
+        str(tmp_path / "p.json"),
+    ]
+    refused = runner.invoke(app, args)
+    assert refused.exit_code != 0 and "--simulate" in refused.output
+    done = runner.invoke(app, [*args, "--simulate", "--plot", str(tmp_path / "p.png")])
+    assert done.exit_code == 0, done.output
+    record = json.loads((tmp_path / "p.json").read_text())
+    assert record["method"] == "mpc" and record["execution_steps"] > 0
+    assert len(record["executed_path"]) == record["execution_steps"] + 1
+    assert (tmp_path / "p.png").stat().st_size > 0

@@ -119,6 +119,8 @@ class MpcStrategy(Strategy):
         self._get_state: Callable[[], SimState] | None = None
         self.decisions = 0
         """Planning decisions taken (summed over boxes) since the last reset."""
+        self.trace: list[np.ndarray] = []
+        """Tool positions ``(B, 3)`` [m] at every step since the last reset."""
 
     def bind_sim(self, get_state: Callable[[], SimState]) -> None:
         self._get_state = get_state
@@ -141,6 +143,7 @@ class MpcStrategy(Strategy):
         self._probe = SandSim(env.sand, batch_size=batch.size)
         self._t = 0
         self.decisions = 0
+        self.trace = []
         self.horizon = np.full(batch.size, cfg.max_steps, dtype=np.int64)
 
     @property
@@ -151,6 +154,7 @@ class MpcStrategy(Strategy):
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         state = self._get_state()
         pos = state.tool_pos
+        self.trace.append(pos)
         top = self._workspace.high[:, 2]
         self._probe.set_state(state)
         in_sand = self._probe.immersed()
