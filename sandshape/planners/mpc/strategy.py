@@ -60,14 +60,16 @@ def seek_goal(
     cell_size: float,
     footprint: tuple[int, int],
     clearance: float,
+    above: np.ndarray | None = None,
 ) -> np.ndarray:
     """Actions ``(n, horizon, 3)`` to where the most sand is left to remove.
 
     The target is the footprint-sized window of goal cells holding the largest excess
     ``h_c - h_g`` (nearest to the tool on ties), with the tool bottom at the window's mean
-    goal height. The tool travels at ``clearance`` above the highest sand [m] (or higher, if it
-    is already) and only sinks over the target, so the approach digs nothing on the way; once
-    there it stays.
+    goal height. Where ``above`` (``(n,)`` bool, default all) the tool travels at ``clearance``
+    above the highest sand [m] (or higher, if it is already) and only sinks over the target, so
+    the approach digs nothing on the way; elsewhere it heads straight for the target, through
+    the sand. Once there it stays.
     """
     n = pos.shape[0]
     excess = np.where(masks, np.maximum(heights - goals, 0.0), 0.0)
@@ -87,12 +89,13 @@ def seek_goal(
     b = np.arange(n)
     target = np.column_stack([xs[c], ys[r], depth[b, r, c] / np.maximum(share[b, r, c], 1e-12)])
     travel = np.maximum(heights.max(axis=(1, 2)) + clearance, pos[:, 2])
+    above = np.ones(n, dtype=bool) if above is None else np.asarray(above, dtype=bool)
     actions = np.zeros((n, horizon, 3))
     position = pos.copy()
     for t in range(horizon):
         step = np.clip((target[:, :2] - position[:, :2]) / max_delta, -1.0, 1.0)
         arrives = np.abs(target[:, :2] - position[:, :2] - step * max_delta).max(axis=1) < 1e-9
-        z = np.where(arrives, target[:, 2], travel)
+        z = np.where(arrives | ~above, target[:, 2], travel)
         actions[:, t, :2] = step
         actions[:, t, 2] = np.clip((z - position[:, 2]) / max_delta, -1.0, 1.0)
         position = position + actions[:, t] * max_delta
@@ -200,6 +203,8 @@ class MpcStrategy(Strategy):
             sand.cell_size,
             footprint,
             TRAVEL_CLEARANCE,
+            # once in the sand, travel through it: two steps out would end the work
+            above=~self._entered[index],
         )
         mean = self._mean[index]
         fresh = np.isnan(mean[:, 0, 0])
@@ -212,7 +217,11 @@ class MpcStrategy(Strategy):
         rows = np.arange(n)
         lift_cost = None
         for it in range(cfg.iters):
-            candidates = np.clip(mean[:, None] + std[:, None] * noise[:, it], -1.0, 1.0)
+            centre = np.repeat(mean[:, None], k, axis=1)
+            if it == 0:
+                # two modes to start from: the warm-started plan and the goal-seeking proposal
+                centre[:, k // 2 :] = proposal[:, None]
+            candidates = np.clip(centre + std[:, None] * noise[:, it], -1.0, 1.0)
             # on ties the earlier candidate wins: the plan, then the proposal, the lift last
             candidates[:, 0] = np.clip(mean, -1.0, 1.0)
             if it == 0:
