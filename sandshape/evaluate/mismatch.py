@@ -38,14 +38,16 @@ class MismatchConfig:
         Relative error of each parameter in ``scaled`` (factor ``1 + relative`` or
         ``1 - relative``).
     scaled : tuple of str
-        ``SandConfig`` fields (deposition and compaction parameters) scaled by ``relative``.
+        ``SandConfig`` fields scaled by ``relative``: by default the deposition band's scale and
+        the press rim fraction (the share of pressed sand that goes to the rim, the rest
+        compacts).
     bed_noise : float
         Standard deviation of the start bed's height noise [m], cut at three deviations.
     """
 
     repose_deg: float = 2.0
     relative: float = 0.2
-    scaled: tuple[str, ...] = ()
+    scaled: tuple[str, ...] = ("deposit_scale", "press_rim_fraction")
     bed_noise: float = 0.5e-3
 
     def __post_init__(self) -> None:
@@ -63,7 +65,10 @@ def perturb_sand(
     """``config`` with its repose angle and scaled parameters moved in random directions."""
     mismatch = mismatch or MismatchConfig()
     signs = rng.choice([-1.0, 1.0], size=1 + len(mismatch.scaled))
-    changes = {"repose_angle_deg": config.repose_angle_deg + signs[0] * mismatch.repose_deg}
+    shift = signs[0] * mismatch.repose_deg
+    changes = {"repose_angle_deg": config.repose_angle_deg + shift}
+    if config.start_angle_deg is not None:  # the start angle moves along, staying above
+        changes["start_angle_deg"] = config.start_angle_deg + shift
     for sign, name in zip(signs[1:], mismatch.scaled, strict=True):
         value = getattr(config, name) * (1.0 + sign * mismatch.relative)
         if value > UPPER_BOUNDS.get(name, np.inf):

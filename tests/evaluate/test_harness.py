@@ -44,8 +44,8 @@ def test_episodes_are_paired_across_methods(small_goals):
 
 
 def test_unknown_and_pending_methods_are_rejected():
-    with pytest.raises(ConfigError, match="unknown method 'mpc'"):
-        parse_methods("bcpp,mpc")
+    with pytest.raises(ConfigError, match="unknown method 'cem'"):
+        parse_methods("bcpp,cem")
     with pytest.raises(ConfigError, match="trained policy"):
         parse_methods("rl")
     with pytest.raises(ConfigError, match="twice"):

@@ -13,18 +13,26 @@ from sandshape.sim.config import SandConfig
 SAND = SandConfig()
 
 
-def test_repose_and_scaled_parameters_move_by_the_full_amount_in_both_directions():
-    mismatch = MismatchConfig(scaled=("relax_tol",))
-    draws = [perturb_sand(SAND, np.random.default_rng(i), mismatch) for i in range(40)]
+def test_repose_and_material_move_by_the_full_amount_in_both_directions():
+    draws = [perturb_sand(SAND, np.random.default_rng(i)) for i in range(40)]
     repose = np.array([d.repose_angle_deg for d in draws])
-    factor = np.array([d.relax_tol for d in draws]) / SAND.relax_tol
+    deposit = np.array([d.deposit_scale for d in draws]) / SAND.deposit_scale
     np.testing.assert_allclose(np.abs(repose - SAND.repose_angle_deg), 2.0)
-    np.testing.assert_allclose(np.abs(factor - 1.0), 0.2)
+    np.testing.assert_allclose(np.abs(deposit - 1.0), 0.2)
     assert (repose > 30).any() and (repose < 30).any()
-    assert (factor > 1).any() and (factor < 1).any()
+    assert (deposit > 1).any() and (deposit < 1).any()
+    # a rim fraction of 1 (incompressible) can only go down: 20 % of each press compacts
+    np.testing.assert_allclose([d.press_rim_fraction for d in draws], 0.8)
     # everything else is the nominal model
     assert {d.grid_shape for d in draws} == {SAND.grid_shape}
     assert {d.cell_size for d in draws} == {SAND.cell_size}
+
+
+def test_a_start_angle_moves_with_the_repose_angle():
+    sand = SandConfig(repose_angle_deg=30.0, start_angle_deg=31.0)
+    for i in range(6):
+        moved = perturb_sand(sand, np.random.default_rng(i))
+        assert moved.start_angle_deg - moved.repose_angle_deg == pytest.approx(1.0)
 
 
 def test_noisy_bed_is_small_gaussian_noise_well_inside_the_angle_of_repose():
