@@ -27,7 +27,7 @@ from sandshape.goals import default_goal_set_path, load_goal_set
 from sandshape.planners import BcppStrategy
 from sandshape.planners.mpc import MpcConfig, MpcStrategy
 
-BUDGETS = ((16, 2), (16, 4), (32, 4), (32, 6), (64, 6), (64, 8), (128, 8))
+BUDGETS = ((16, 2), (16, 4), (32, 3), (32, 4), (64, 4), (64, 6), (128, 4), (128, 8))
 """``(samples, horizon)`` of the budget curve."""
 
 

@@ -12,9 +12,9 @@ Preset = Literal["default", "fast"]
 PRESETS: dict[str, dict[str, int]] = {
     # chosen by benchmarks/mpc_speed.py (Height Diff against planning budget): past this budget
     # the curve is flat within its noise, below it Height Diff rises
-    "default": {"horizon": 6, "samples": 64, "iters": 3, "elites": 8},
-    # a quarter of the default's rollouts, for interactive use
-    "fast": {"horizon": 4, "samples": 32, "iters": 2, "elites": 6},
+    "default": {"horizon": 4, "samples": 64, "iters": 3, "elites": 8},
+    # about a quarter of the default's rollouts, for interactive use
+    "fast": {"horizon": 3, "samples": 32, "iters": 2, "elites": 4},
 }
 """Budget of each preset; explicit options override it."""
 
@@ -49,8 +49,8 @@ class MpcConfig:
     step_cost_mm : float
         Cost of each planned step up to the last one in the sand, in mm of goal-area error.
     stop_tol_mm : float
-        The planner lifts out and stops once its best candidate beats lifting out now by less
-        than this [mm of goal-area error].
+        The planner lifts out and stops once no candidate beats lifting out now by more than
+        this [mm of goal-area error]; 0: once no candidate improves at all.
     overdig : float
         How far below the deepest goal height the tool may go [m].
     max_steps : int
@@ -67,8 +67,8 @@ class MpcConfig:
     smoothing: float = 0.1
     outside_weight: float = 0.05
     step_cost_mm: float = 0.0
-    stop_tol_mm: float = 0.02
-    overdig: float = 0.06
+    stop_tol_mm: float = 0.0
+    overdig: float = 0.01
     max_steps: int = 40
 
     def __post_init__(self) -> None:

@@ -19,13 +19,14 @@ Each decision
 1. Copy the current boxes (``SandSim.get_state``) ``K`` times each into one simulator of
    ``n * K`` boxes, on the planner's nominal sand model.
 2. For ``iters`` iterations, sample ``K`` sequences of ``horizon`` actions around the mean
-   (the previous plan shifted by one step, the warm start), roll them out followed by a lift
-   out of the sand, score them (:mod:`sandshape.planners.mpc.model`), refit mean and deviation
-   to the ``elites`` best. The mean, the goal-seeking proposal and a pure lift are candidates
-   too.
-3. Execute the first action of the best sequence found. If the best beats lifting out now by
-   less than ``stop_tol_mm``, lift out instead and stop for good (the episode's remaining steps
-   hold the tool above the sand).
+   (the previous plan shifted by one step, the warm start; in the first iteration half of them
+   around the goal-seeking proposal instead), roll them out followed by a lift out of the
+   sand, score them (:mod:`sandshape.planners.mpc.model`), refit mean and deviation to the
+   ``elites`` best. The mean, the proposal and a pure lift are candidates too.
+3. Execute the first action of the best sequence found. If no candidate beats lifting out now
+   by more than ``stop_tol_mm``, lift out instead and stop for good (the episode's remaining
+   steps hold the tool above the sand). After two steps out of the sand it stops too: a third
+   would end the execution as the paper's metric counts it, and the rollouts know this rule.
 
 All boxes plan together (arrays ``(n, K, horizon, 3)``); each episode's noise comes from its
 own generator, so a box plans the same alone or in any batch.
@@ -249,7 +250,8 @@ class MpcStrategy(Strategy):
             mean = keep * mean + (1 - keep) * elites.mean(axis=1)
             std = np.maximum(keep * std + (1 - keep) * elites.std(axis=1), cfg.min_std)
         self.decisions += n
-        stop = best_cost > lift_cost - cfg.stop_tol_mm
+        # no candidate beats lifting out now by more than the tolerance
+        stop = best_cost >= lift_cost - cfg.stop_tol_mm
         # before the tool has been in the sand, nothing in reach may improve yet: approach
         approach = stop & ~self._entered[index]
         best[approach] = proposal[approach]
