@@ -49,6 +49,11 @@ def evaluate(
     robot: str = typer.Option(
         "kinematic", "--robot", help="What moves the tool (a registered embodiment name)."
     ),
+    mismatch: bool = typer.Option(
+        False,
+        "--mismatch",
+        help="Run on a perturbed sand (repose, material, start bed); planners keep the nominal.",
+    ),
 ) -> None:
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
@@ -67,7 +72,15 @@ def evaluate(
         )
     names = parse_methods(method)
     check_methods(names)
-    config = EvalConfig(episodes=episodes, seed=seed, batch_size=batch_size, workers=workers)
+    from sandshape.evaluate.mismatch import MismatchConfig
+
+    config = EvalConfig(
+        episodes=episodes,
+        seed=seed,
+        batch_size=batch_size,
+        workers=workers,
+        mismatch=MismatchConfig() if mismatch else None,
+    )
     goals_path = goals if goals is not None else default_goal_set_path("test")
     # Every output is checked before the evaluation starts, not after it.
     paths = prepare_outputs(

@@ -25,8 +25,10 @@ from sandshape.env.rewards import shaping_distance
 from sandshape.errors import ConfigError
 from sandshape.evaluate import metrics
 from sandshape.evaluate.methods import MethodSpec, check_methods, make_strategy, parse_methods
+from sandshape.evaluate.mismatch import MismatchConfig, episode_world
 from sandshape.goals import GoalSet, goal_mask, sand_config_for
 from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.sim.config import SandConfig
 
 METRIC_NAMES = ("height_diff_mm", "changed_pct", "execution_steps")
 
@@ -51,6 +53,9 @@ class EvalConfig:
         Processes; results are identical to a serial run.
     snapshots : int
         Episodes whose goal and final height maps are kept for plots.
+    mismatch : MismatchConfig, optional
+        Run the episodes on a perturbed sand and start bed (strategies keep the nominal
+        ``EnvConfig``); None runs them on the nominal sand.
     """
 
     episodes: int = 100
@@ -58,6 +63,7 @@ class EvalConfig:
     batch_size: int = 50
     workers: int = 1
     snapshots: int = 4
+    mismatch: MismatchConfig | None = None
 
     def __post_init__(self) -> None:
         for name in ("episodes", "seed", "batch_size", "workers", "snapshots"):
@@ -120,6 +126,8 @@ class Rollout:
     tracking_error: np.ndarray
     """``(B,)`` mean over each episode's steps of the embodiment's ``tracking_error_m`` [m];
     0 where it reports none (the kinematic tool)."""
+    start: np.ndarray
+    """``(B, H, W)`` heights at the start [m]."""
 
 
 def rollout(
@@ -127,6 +135,8 @@ def rollout(
     batch: EpisodeBatch,
     sensor_rngs: Sequence[np.random.Generator] | None = None,
     height_source: HeightSource | None = None,
+    sand: SandConfig | None = None,
+    start_heights: np.ndarray | None = None,
 ) -> Rollout:
     """Run a strategy on a batch of episodes: start, reset, act until each horizon, or until
     the strategy reports the episode :meth:`~sandshape.planners.base.Strategy.finished`.
@@ -141,11 +151,25 @@ def rollout(
         One per episode for the height source (see :func:`sensor_rngs`); default fixed ones.
     height_source : HeightSource, optional
         Default built from ``batch.config.height_source``.
+    sand : SandConfig, optional
+        The true sand model, replacing ``batch.config.sand`` (model mismatch); the strategy
+        still sees ``batch.config``.
+    start_heights : numpy.ndarray, optional
+        ``(B, H, W)`` start bed [m] replacing the flat one (model mismatch).
     """
     batch = batch.with_start(strategy.start_positions(batch))
     env_config = replace(batch.config, max_steps=np.iinfo(np.int32).max)
+    if sand is not None:
+        env_config = replace(env_config, sand=sand)
     core = ShapingCore(env_config, batch.size, height_source)
     obs = core.reset(batch.goals, batch.ee_start, rngs=sensor_rngs)
+    if start_heights is not None:
+        # the tool starts above the sand, so the bed can be swapped under it
+        core.sim.set_state(replace(core.sim.get_state(), heights=start_heights))
+        obs = core.observe()
+    start = core.sim.heights.copy()
+    # a read-only handle on the true sand: copies only, a strategy cannot change it
+    strategy.bind_sim(core.sim.get_state)
     strategy.reset(batch, obs)
     horizon = np.array(strategy.horizon, dtype=np.int64)
     longest = int(horizon.max(initial=0))
@@ -170,7 +194,55 @@ def rollout(
         final[ending] = core.sim.heights[ending]
     last = int(horizon.max(initial=0))
     tracking /= np.maximum(horizon, 1)
-    return Rollout(final, in_sand[:, :last], horizon, tool[:, : last + 1], tracking)
+    return Rollout(final, in_sand[:, :last], horizon, tool[:, : last + 1], tracking, start)
+
+
+def _take(batch: EpisodeBatch, index: np.ndarray) -> EpisodeBatch:
+    return EpisodeBatch(
+        batch.goals[index],
+        batch.goal_masks[index],
+        batch.ee_start[index],
+        batch.config,
+        tuple(batch.rngs[i] for i in index),
+    )
+
+
+def mismatched_rollout(
+    strategy: Strategy,
+    batch: EpisodeBatch,
+    episodes: np.ndarray,
+    seed: int,
+    mismatch: MismatchConfig,
+) -> Rollout:
+    """:func:`rollout` on each episode's perturbed sand; episodes that share one sand model
+    (the perturbation signs) run as one batch."""
+    worlds = [episode_world(seed, int(k), batch.config.sand, mismatch) for k in episodes]
+    beds = np.stack([bed for _, bed in worlds])
+    sensors = sensor_rngs(seed, episodes)
+    groups: dict = {}
+    for i, (sand, _) in enumerate(worlds):
+        groups.setdefault(sand, []).append(i)
+    parts = []
+    for sand, members in groups.items():
+        idx = np.array(members)
+        part = rollout(
+            strategy, _take(batch, idx), [sensors[i] for i in idx], None, sand, beds[idx]
+        )
+        parts.append((idx, part))
+    longest = max(part.in_sand.shape[1] for _, part in parts)
+    final, start = np.empty_like(batch.goals), np.empty_like(batch.goals)
+    in_sand = np.zeros((batch.size, longest), dtype=bool)
+    tool = np.empty((batch.size, longest + 1, 3))
+    horizon = np.zeros(batch.size, dtype=np.int64)
+    tracking = np.zeros(batch.size)
+    for idx, part in parts:
+        final[idx], start[idx], horizon[idx] = part.final, part.start, part.horizon
+        tracking[idx] = part.tracking_error
+        steps = part.in_sand.shape[1]
+        in_sand[idx, :steps] = part.in_sand
+        tool[idx, : steps + 1] = part.tool
+        tool[idx, steps + 1 :] = part.tool[:, -1:]  # the idle tool rests where it ended
+    return Rollout(final, in_sand, horizon, tool, tracking, start)
 
 
 def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarray]:
@@ -178,9 +250,10 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
     h0 = batch.config.sand.h0
     return {
         "height_diff_mm": metrics.height_diff_mm(batch.goals, result.final, batch.goal_masks),
-        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, h0),
+        # changed from the start bed (flat at h0 unless the bed is perturbed)
+        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, result.start),
         "changed_1mm_pct": metrics.changed_percent(
-            result.final, batch.goal_masks, h0, metrics.COARSE_CHANGED_TOL
+            result.final, batch.goal_masks, result.start, metrics.COARSE_CHANGED_TOL
         ),
         "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
         "steps": result.horizon,
@@ -194,6 +267,28 @@ def sensor_rngs(seed: int, episodes: np.ndarray) -> list[np.random.Generator]:
     return [np.random.default_rng([seed, int(k), HEIGHT_SOURCE_KEY]) for k in episodes]
 
 
+def episode_batch(
+    method: MethodSpec | str,
+    goals: GoalSet,
+    episodes: np.ndarray,
+    seed: int,
+    env_config: EnvConfig,
+) -> EpisodeBatch:
+    """The paired episodes ``episodes`` of an evaluation with ``seed``, as ``method`` gets them."""
+    spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
+    specs = [paired_episode(seed, int(k), len(goals), env_config) for k in episodes]
+    placed = np.stack([placed_goal(goals, s, env_config) for s in specs])
+    key = method_rng_key(spec.label)
+    rngs = tuple(np.random.default_rng([seed, int(k), key]) for k in episodes)
+    return EpisodeBatch(
+        placed,
+        goal_mask(placed, env_config.sand.h0),
+        np.stack([s.ee_start for s in specs]),
+        env_config,
+        rngs,
+    )
+
+
 def run_episodes(
     method: MethodSpec | str,
     goals: GoalSet,
@@ -205,18 +300,14 @@ def run_episodes(
     start_time = time.perf_counter()
     spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
     specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
-    placed = np.stack([placed_goal(goals, s, env_config) for s in specs])
-    rngs = tuple(
-        np.random.default_rng([config.seed, int(k), method_rng_key(spec.label)]) for k in episodes
-    )
-    batch = EpisodeBatch(
-        placed,
-        goal_mask(placed, env_config.sand.h0),
-        np.stack([s.ee_start for s in specs]),
-        env_config,
-        rngs,
-    )
-    result = rollout(make_strategy(spec), batch, sensor_rngs(config.seed, episodes))
+    batch = episode_batch(spec, goals, episodes, config.seed, env_config)
+    placed = batch.goals
+    if config.mismatch is None:
+        result = rollout(make_strategy(spec), batch, sensor_rngs(config.seed, episodes))
+    else:
+        result = mismatched_rollout(
+            make_strategy(spec), batch, episodes, config.seed, config.mismatch
+        )
     elapsed = time.perf_counter() - start_time
     values = {
         "episode": np.asarray(episodes, dtype=np.int64),
