@@ -1,5 +1,5 @@
-"""B episodes of one :class:`ShapingCore`, each with its own random stream, as both vector
-envs (Stable-Baselines3's and Gymnasium's) need them.
+"""B episodes of one :class:`ShapingCore`, each with its own random stream, and the
+construction both vector envs (Stable-Baselines3's and Gymnasium's) share.
 
 Environment ``i`` seeded with ``s`` draws exactly the episodes of a single
 :class:`~sandshape.env.SandShapingEnv` reset with ``seed=s``, so batched transitions equal
@@ -19,7 +19,13 @@ from sandshape.env.core import ShapingCore
 from sandshape.env.embodiment import Embodiment
 from sandshape.env.episodes import check_goals, placed_goal, sample_episode
 from sandshape.env.height_source import HeightSource
-from sandshape.env.sand_env import episode_options, load_default_goals, spawn_rng
+from sandshape.env.observations import action_space, observation_space
+from sandshape.env.sand_env import (
+    check_render_mode,
+    episode_options,
+    load_default_goals,
+    spawn_rng,
+)
 from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet
 
@@ -29,16 +35,8 @@ class BatchedEpisodes:
 
     Parameters
     ----------
-    num_envs : int
-        Number of environments B.
-    config : EnvConfig, optional
-        Settings shared by all environments.
-    goals : GoalSet, optional
-        Goals to draw from; default the shipped set of ``split``.
-    split : str
-        "train" or "test" when ``goals`` is not given.
-    height_source, embodiment : optional
-        As for :class:`~sandshape.env.SandShapingEnv`.
+    num_envs, config, goals, split, height_source, embodiment
+        As for :class:`BatchedEnv`.
     """
 
     def __init__(
@@ -93,3 +91,46 @@ class BatchedEpisodes:
         return height_map_rgb(
             sim.heights[env], self.config.sand.h0, sim.tool_mask()[env], self.core.goal_mask[env]
         )
+
+
+class BatchedEnv:
+    """Base of the vector envs: B environments over one :class:`BatchedEpisodes`.
+
+    Checks ``render_mode``, builds ``self.batch`` and sets ``config``, ``goals`` and
+    ``render_mode``, then hands the single-environment spaces to :meth:`_init_spaces`, which
+    each vector API lays out in its own way. List it before the vector API's class, so that
+    this constructor is the one called.
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of environments B.
+    config, goals, split, height_source, embodiment, render_mode : optional
+        As for :class:`~sandshape.env.SandShapingEnv`.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: EnvConfig | None = None,
+        goals: GoalSet | None = None,
+        split: str = "train",
+        height_source: HeightSource | None = None,
+        embodiment: Embodiment | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        check_render_mode(render_mode)
+        self.batch = BatchedEpisodes(num_envs, config, goals, split, height_source, embodiment)
+        self.config, self.goals = self.batch.config, self.batch.goals
+        self.render_mode = render_mode
+        self._init_spaces(int(num_envs), observation_space(self.config), action_space())
+
+    def _init_spaces(self, num_envs: int, single_observation_space, single_action_space) -> None:
+        """Set up the vector API's spaces (and whatever else it needs) for B = ``num_envs``."""
+        raise NotImplementedError
+
+    def _images(self) -> list[np.ndarray] | None:
+        """Every environment's ``rgb_array`` rendering; None without a render mode."""
+        if self.render_mode != "rgb_array":
+            return None
+        return [self.batch.image(env) for env in range(len(self.batch.episodes))]

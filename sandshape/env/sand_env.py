@@ -48,6 +48,12 @@ def episode_options(options: dict[str, Any] | None, n_goals: int, config: EnvCon
     return spec
 
 
+def check_render_mode(render_mode: str | None) -> None:
+    """ConfigError unless ``render_mode`` is None or ``"rgb_array"`` (the only mode)."""
+    if render_mode not in (None, "rgb_array"):
+        raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+
+
 def spawn_rng(rng: np.random.Generator) -> np.random.Generator:
     """A child generator of ``rng`` for the height source; ``rng``'s own stream is untouched."""
     return rng.spawn(1)[0]
@@ -126,8 +132,7 @@ class SandShapingEnv(gym.Env):
         embodiment: Embodiment | None = None,
         render_mode: str | None = None,
     ) -> None:
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        check_render_mode(render_mode)
         self.render_mode = render_mode
         self.config = config or EnvConfig()
         self.goals = goals if goals is not None else load_default_goals(split)

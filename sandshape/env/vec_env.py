@@ -12,17 +12,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sandshape.env.batch import BatchedEpisodes
-from sandshape.env.config import EnvConfig
-from sandshape.env.embodiment import Embodiment
-from sandshape.env.height_source import HeightSource
-from sandshape.env.observations import action_space, observation_space
+from sandshape.env.batch import BatchedEnv
 from sandshape.env.sand_env import split_info
-from sandshape.errors import ConfigError
-from sandshape.goals import GoalSet
 
 
-class SandShapingVecEnv(VecEnv):
+class SandShapingVecEnv(BatchedEnv, VecEnv):
     """B :class:`~sandshape.env.SandShapingEnv` in one, for Stable-Baselines3.
 
     Environment ``i`` seeded with ``s`` draws exactly the episodes of a single environment
@@ -41,39 +35,19 @@ class SandShapingVecEnv(VecEnv):
     ----------
     num_envs : int
         Number of environments B.
-    config : EnvConfig, optional
-        Settings shared by all environments.
-    goals : GoalSet, optional
-        Goals to draw from; default the shipped set of ``split``.
-    split : str
-        "train" or "test" when ``goals`` is not given.
-    height_source : HeightSource, optional
-        What the agents observe; default built from ``config.height_source``.
-    embodiment : Embodiment, optional
-        What moves the tools; default built from ``config.robot``.
+    config, goals, split, height_source, embodiment
+        As for :class:`~sandshape.env.SandShapingEnv` (one ``config`` for all B).
     render_mode : str, optional
         ``"rgb_array"``: ``get_images()`` returns each box's rendering, ``render()`` tiles them
         (``VecVideoRecorder`` works).
     """
 
-    def __init__(
-        self,
-        num_envs: int,
-        config: EnvConfig | None = None,
-        goals: GoalSet | None = None,
-        split: str = "train",
-        height_source: HeightSource | None = None,
-        embodiment: Embodiment | None = None,
-        render_mode: str | None = None,
-    ) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.batch = BatchedEpisodes(num_envs, config, goals, split, height_source, embodiment)
-        self.config, self.goals, self.core = self.batch.config, self.batch.goals, self.batch.core
-        self.render_mode = render_mode
+    def _init_spaces(self, num_envs: int, single_observation_space, single_action_space) -> None:
+        self.core = self.batch.core
+        # Set before VecEnv.__init__, which reads render_mode through get_attr.
         self._env_attrs: list[dict[str, Any]] = [{} for _ in range(num_envs)]
         self._env_ids = range(num_envs)
-        super().__init__(num_envs, observation_space(self.config), action_space())
+        VecEnv.__init__(self, num_envs, single_observation_space, single_action_space)
         self._actions = np.zeros((num_envs, 3))
 
     # -- the VecEnv protocol -------------------------------------------------------------------
@@ -139,9 +113,8 @@ class SandShapingVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        if self.render_mode != "rgb_array":
-            return [None for _ in range(self.num_envs)]
-        return [self.batch.image(env) for env in range(self.num_envs)]
+        images = self._images()
+        return images if images is not None else [None for _ in range(self.num_envs)]
 
     # -- per-environment methods ---------------------------------------------------------------
     def _render_one(self, env: int) -> np.ndarray | None:

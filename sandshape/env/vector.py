@@ -12,16 +12,11 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from sandshape.env.batch import BatchedEpisodes
-from sandshape.env.config import EnvConfig
-from sandshape.env.embodiment import Embodiment
-from sandshape.env.height_source import HeightSource
-from sandshape.env.observations import action_space, observation_space
+from sandshape.env.batch import BatchedEnv
 from sandshape.errors import ConfigError
-from sandshape.goals import GoalSet
 
 
-class SandShapingVectorEnv(VectorEnv):
+class SandShapingVectorEnv(BatchedEnv, VectorEnv):
     """B :class:`~sandshape.env.SandShapingEnv` as one ``gymnasium.vector.VectorEnv``.
 
     Episodes restart in the same step that ends them (``AutoresetMode.SAME_STEP``): the
@@ -43,26 +38,12 @@ class SandShapingVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.SAME_STEP,
     }
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        config: EnvConfig | None = None,
-        goals: GoalSet | None = None,
-        split: str = "train",
-        height_source: HeightSource | None = None,
-        embodiment: Embodiment | None = None,
-        render_mode: str | None = None,
-    ) -> None:
-        if render_mode not in (None, "rgb_array"):
-            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.batch = BatchedEpisodes(num_envs, config, goals, split, height_source, embodiment)
-        self.config, self.goals = self.batch.config, self.batch.goals
-        self.num_envs = int(num_envs)
-        self.render_mode = render_mode
-        self.single_observation_space = observation_space(self.config)
-        self.single_action_space = action_space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
+    def _init_spaces(self, num_envs: int, single_observation_space, single_action_space) -> None:
+        self.num_envs = num_envs
+        self.single_observation_space = single_observation_space
+        self.single_action_space = single_action_space
+        self.observation_space = batch_space(single_observation_space, num_envs)
+        self.action_space = batch_space(single_action_space, num_envs)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -103,9 +84,8 @@ class SandShapingVectorEnv(VectorEnv):
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """Each environment's ``rgb_array`` rendering (None without a render mode)."""
-        if self.render_mode != "rgb_array":
-            return None
-        return tuple(self.batch.image(env) for env in range(self.num_envs))
+        images = self._images()
+        return tuple(images) if images is not None else None
 
 
 def _stack_infos(infos: list[dict[str, Any]]) -> dict[str, Any]:
