@@ -10,7 +10,7 @@ from __future__ import annotations
 import functools
 import warnings
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import typer
 
@@ -52,6 +52,28 @@ def user_errors(command: F) -> F:
             raise typer.Exit(code=EXIT_INTERRUPTED) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def height_source_option(when: str = "") -> Any:
+    """The ``--obs`` (alias ``--height-source``) option: a height-source name, default
+    "privileged"; ``when`` ends the help's first phrase (e.g. ``" in --simulate"``)."""
+    return typer.Option(
+        "privileged",
+        "--obs",
+        "--height-source",
+        help=f"Observed heights{when}: privileged (the simulator's heights) or "
+        "reconstructed (depth camera); any registered height source.",
+    )
+
+
+def robot_option(when: str = "") -> Any:
+    """The ``--robot`` option: an embodiment name, default "kinematic"; ``when`` as for
+    :func:`height_source_option`."""
+    return typer.Option(
+        "kinematic",
+        "--robot",
+        help=f"What moves the tool{when}: kinematic, ur5e or any registered embodiment.",
+    )
 
 
 def check_seed(seed: int, flag: str = "--seed") -> int:

@@ -6,7 +6,13 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import goal_box_configs, report_created, user_errors
+from sandshape.commands import (
+    goal_box_configs,
+    height_source_option,
+    report_created,
+    robot_option,
+    user_errors,
+)
 from sandshape.errors import ConfigError
 
 #: Largest --episodes without --max-episodes: far above any real benchmark (the paper: 100),
@@ -39,16 +45,8 @@ def evaluate(
     workers: int = typer.Option(1, "--workers", help="Parallel processes (same results)."),
     batch_size: int = typer.Option(50, "--batch-size", help="Episodes per simulator batch."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
-    height_source: str = typer.Option(
-        "privileged",
-        "--obs",
-        "--height-source",
-        help="What the methods observe: privileged (the simulator's heights) or reconstructed "
-        "(depth camera); any registered height source.",
-    ),
-    robot: str = typer.Option(
-        "kinematic", "--robot", help="What moves the tool (a registered embodiment name)."
-    ),
+    height_source: str = height_source_option(),
+    robot: str = robot_option(),
     mismatch: bool = typer.Option(
         False,
         "--mismatch",

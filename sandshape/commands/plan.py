@@ -15,7 +15,13 @@ from pathlib import Path
 import typer
 
 from sandshape.atomic import write_text_atomic
-from sandshape.commands import goal_box_configs, report_created, user_errors
+from sandshape.commands import (
+    goal_box_configs,
+    height_source_option,
+    report_created,
+    robot_option,
+    user_errors,
+)
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import GoalSet
 
@@ -73,12 +79,8 @@ def plan(
         help="Any registered method with options, e.g. bcpp:tool_depth=lowest,overshoot=1 or "
         "rand (methods other than bcpp need --simulate).",
     ),
-    robot: str = typer.Option(
-        "kinematic", "--robot", help="What moves the tool in --simulate: kinematic or ur5e."
-    ),
-    height_source: str = typer.Option(
-        "privileged", "--obs", help="What the method observes in --simulate."
-    ),
+    robot: str = robot_option(" in --simulate"),
+    height_source: str = height_source_option(" in --simulate"),
     trajectory: Path = typer.Option(
         None,
         "--trajectory",
