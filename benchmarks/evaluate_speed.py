@@ -9,11 +9,15 @@ and the speed-up. Target: the batched run finishes in under 30 s on 2 cores.
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
+from pathlib import Path
 
 from sandshape.evaluate import EvalConfig, evaluate
-from sandshape.goals import default_goal_set_path, load_goal_set
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the shared command line beside this file
+
+from paired import paired_episode_args  # noqa: E402
 
 
 def timed(goals, config: EvalConfig) -> float:
@@ -23,11 +27,7 @@ def timed(goals, config: EvalConfig) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--batch-size", type=int, default=50)
-    args = parser.parse_args()
-    goals = load_goal_set(default_goal_set_path("test"))
+    args, goals = paired_episode_args(__doc__.splitlines()[0])
     evaluate("bcpp,rand", goals, EvalConfig(episodes=2, batch_size=2))  # compile the kernels
     episodes = 2 * args.episodes  # paired: every episode runs once per method
     baseline = timed(goals, EvalConfig(episodes=args.episodes, batch_size=1))

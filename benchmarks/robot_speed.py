@@ -12,15 +12,19 @@ arm episodes in under a minute.
 
 from __future__ import annotations
 
-import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.evaluate import EvalConfig, evaluate
-from sandshape.goals import default_goal_set_path, load_goal_set
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the shared command line beside this file
+
+from paired import paired_episode_args  # noqa: E402
 
 
 def run(robot: str, goals, episodes: int, batch: int) -> dict[str, float]:
@@ -54,11 +58,7 @@ def tick_cost(batch: int, ticks: int = 40) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--batch-size", type=int, default=50)
-    args = parser.parse_args()
-    goals = load_goal_set(default_goal_set_path("test"))
+    args, goals = paired_episode_args(__doc__.splitlines()[0])
     run("kinematic", goals, 2, 2)  # compile the sand kernels
     point = run("kinematic", goals, args.episodes, args.batch_size)
     arm = run("ur5e", goals, args.episodes, args.batch_size)
