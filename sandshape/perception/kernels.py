@@ -240,6 +240,9 @@ def _finish(origin, dirs, pixels, capsules, near, far, out, k):
     out[item, pixels[p]] = t if near <= t <= far else np.nan
 
 
+# cast_parallel and cast_serial repeat one loop on purpose, for the reason given beside
+# step_serial/step_parallel in sandshape/sim/kernels.py: numba needs one function per execution
+# mode, and one body compiled twice shares a cache entry (numba issue #6845).
 @njit(cache=True, parallel=True, error_model="numpy")
 def cast_parallel(fields, ztop, c, origin, dirs, pixels, boxes, capsules, near, far, out):
     """Depth images ``out`` (B, h * w), float32, of every listed pixel: all threads."""

@@ -655,6 +655,12 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     return touched
 
 
+# step_serial and step_parallel are the same loop written twice on purpose. Numba fixes serial or
+# threaded execution when it compiles (``parallel=True`` turns ``prange`` into threads), so each
+# needs its own function; compiling one Python body twice with different options would not do:
+# both copies share one on-disk cache entry (it is keyed by the function's name and line, not
+# its options; numba issue #6845), and the cached copy would silently run the other way.
+# SandSim picks one by batch size (PARALLEL_MIN_BATCH).
 @_compile()
 def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
                 unconverged, compacted, displaced, params):  # fmt: skip
