@@ -241,8 +241,10 @@ def test_goals_check_exit_codes(tmp_path, goal_npy):
     assert runner.invoke(app, ["goals", "check", str(steep)]).exit_code == 3
 
 
-def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path):
-    """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation."""
+@pytest.mark.parametrize("delay_s", [8.0, 3.0])
+def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s):
+    """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation, or while the
+    workers are still starting (a signal then must not be lost: the evaluation would run on)."""
     command = [
         sys.executable, "-m", "sandshape", "evaluate",
         "--episodes", "200000", "--max-episodes", "200000", "--workers", "2", "--no-progress",
@@ -252,7 +254,7 @@ def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path):
     process = subprocess.Popen(
         command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True
     )
-    time.sleep(8.0)  # let the workers start evaluating
+    time.sleep(delay_s)
     assert process.poll() is None, process.communicate()
     os.killpg(process.pid, signal.SIGINT)
     try:
@@ -261,9 +263,10 @@ def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path):
         os.killpg(process.pid, signal.SIGKILL)
         raise
     text = err.decode()
-    assert process.returncode == 130, text
+    if process.returncode != -signal.SIGINT:  # killed by it while Python itself was starting
+        assert process.returncode == 130, text
+        assert "interrupted" in text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text
-    assert "interrupted" in text
     assert list(tmp_path.iterdir()) == []
 
 

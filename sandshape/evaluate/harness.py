@@ -324,7 +324,8 @@ def run_episodes(
 def _init_worker() -> None:
     # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
     # workers), so the user sees one line and no traceback per worker.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # discards one pending from start-up, too
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _sigint_deferred
     # Worker processes share the cores: one numba thread each avoids oversubscription.
     import numba
 
@@ -332,15 +333,22 @@ def _init_worker() -> None:
 
 
 @contextlib.contextmanager
-def _sigint_ignored():
+def _sigint_deferred():
+    """Hold Ctrl-C back while worker processes start: blocked, not lost.
+
+    The workers inherit the blocked signal mask through fork and exec, so a Ctrl-C cannot
+    interrupt them mid-import (each would print a traceback); they ignore SIGINT before they
+    unblock it (:func:`_init_worker`). The parent receives the pending signal as soon as the
+    block lifts, so a Ctrl-C during start-up still stops the evaluation.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None:
@@ -363,9 +371,8 @@ def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None
             pending.append((spec.label, len(part), future))
 
     try:
-        # The first submissions start the workers; an ignored SIGINT is inherited through
-        # exec, so a Ctrl-C while they import cannot print a traceback from each of them.
-        with _sigint_ignored():
+        # The first submissions start the workers (see _sigint_deferred).
+        with _sigint_deferred():
             submit_window()
         while True:
             submit_window()
