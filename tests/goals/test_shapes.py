@@ -1,4 +1,4 @@
-"""Generators: SPEC ranges, goal rules, determinism, seeding, redraws."""
+"""Generators: parameter ranges, goal rules, determinism, seeding, redraws."""
 
 from __future__ import annotations
 
