@@ -43,3 +43,6 @@ app.add_typer(goals_app, name="goals")
 from sandshape.commands.demo import demo  # noqa: E402
 
 app.command("demo")(demo)
+from sandshape.commands.train import train  # noqa: E402
+
+app.command("train")(train)

@@ -7,13 +7,20 @@ from collections.abc import Callable
 from sandshape.errors import ConfigError
 from sandshape.planners import BcppStrategy, RandomStrategy, Strategy
 
+def _rl() -> Strategy:
+    from sandshape.rl.strategy import RlStrategy  # torch loads only when 'rl' is asked for
+
+    return RlStrategy()
+
+
 STRATEGIES: dict[str, Callable[[], Strategy]] = {
     "bcpp": BcppStrategy,
     "rand": RandomStrategy,
+    "rl": _rl,
 }
 """Method name -> factory of a fresh strategy."""
 
-PENDING = {"rl": "method 'rl' needs a trained policy, which sandshape does not ship yet"}
+PENDING: dict[str, str] = {}
 
 
 def parse_methods(text: str) -> list[str]:

@@ -1,0 +1,125 @@
+"""``sandshape train``: train a TQC/SAC/TD3 policy on the batched env, or import an SB3 model."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from sandshape.commands import user_errors
+
+
+@user_errors
+def train(
+    out: Path = typer.Option(Path("runs/rl"), "--out", help="Run folder (policy files, logs)."),
+    resume: Path = typer.Option(
+        None, "--resume", help="Continue the run saved in this folder (its own settings)."
+    ),
+    preset: str = typer.Option(
+        "fast", "--preset", help="'paper' (the paper's hyperparameters) or 'fast' (CPU preset)."
+    ),
+    variant: str = typer.Option(
+        None, "--variant", help="A paper variant: DELTA, PROG, NO-M, ABL-CNN, SAC, TD3."
+    ),
+    algo: str = typer.Option(None, "--algo", help="tqc, sac or td3."),
+    reward: str = typer.Option(None, "--reward", help="Shaping reward: delta or prog."),
+    no_movement: bool = typer.Option(
+        False, "--no-movement", help="Drop the goal-area movement reward (NO-M)."
+    ),
+    encoder: str = typer.Option(
+        None, "--encoder", help="gated (paper), cnn (ABL-CNN), compact, compact-cnn."
+    ),
+    steps: int = typer.Option(None, "--steps", help="Environment transitions (all envs)."),
+    envs: int = typer.Option(None, "--envs", help="Boxes in the batched VecEnv."),
+    seed: int = typer.Option(None, "--seed", help="Seed of networks, episodes and the split."),
+    demos: int = typer.Option(None, "--demos", help="B-CPP demonstration episodes (0: none)."),
+    bc_steps: int = typer.Option(None, "--bc-steps", help="Behaviour-cloning gradient steps."),
+    eval_every: int = typer.Option(None, "--eval-every", help="Transitions between validations."),
+    minutes: float = typer.Option(
+        0.0, "--minutes", help="Stop and save after this much wall time (0: no limit)."
+    ),
+    import_sb3: Path = typer.Option(
+        None, "--import-sb3", help="Convert an SB3 .zip model to a policy file in --out."
+    ),
+    trust: bool = typer.Option(
+        False, "--trust", help="Allow --import-sb3: an SB3 .zip unpickles (runs) code on load."
+    ),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
+) -> None:
+    """Train a policy; validation on held-out training goals, checkpoints, Ctrl-C saves."""
+    from rich.console import Console
+
+    console = Console()
+    command = "sandshape " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "sandshape train"
+    if import_sb3 is not None:
+        from sandshape.rl.policy_file import import_sb3_zip
+
+        path = import_sb3_zip(
+            import_sb3, out / "imported.safetensors", algo or "tqc", trust, {"command": command}
+        )
+        console.print(f"policy written to {path}")
+        return
+
+    from sandshape.rl.config import variant_config
+    from sandshape.rl.train import Trainer
+
+    if resume is not None:
+        trainer = Trainer.resume(
+            resume, steps=steps, command=command, progress=progress, max_minutes=minutes
+        )
+    else:
+        config = variant_config(
+            preset,
+            variant,
+            algo=algo,
+            reward=reward,
+            movement=False if no_movement else None,
+            encoder=encoder,
+            steps=steps,
+            envs=envs,
+            seed=seed,
+            demos=demos,
+            bc_steps=bc_steps,
+            eval_every=eval_every,
+        )
+        trainer = Trainer(config, out, command=command, progress=progress, max_minutes=minutes)
+    result = trainer.run()
+    _print_result(console, result)
+
+
+def _print_result(console, result) -> None:
+    from rich.table import Table
+
+    table = Table(title="validation (held-out training goals)")
+    for column in (
+        "steps",
+        "updates",
+        "wall [min]",
+        "Height Diff [mm]",
+        "Changed [%]",
+        "Execution [steps]",
+    ):
+        table.add_column(column, justify="right")
+    rows = [("B-CPP", "", "", result.reference)] if result.reference else []
+    rows += [
+        (str(h["steps"]), str(h["updates"]), f"{h['wall_time_s'] / 60:.1f}", h)
+        for h in result.history[-8:]
+    ]
+    for steps, updates, wall, m in rows:
+        table.add_row(
+            steps,
+            updates,
+            wall,
+            f"{m['height_diff_mm']:.2f}",
+            f"{m['changed_pct']:.1f}",
+            f"{m['execution_steps']:.1f}",
+        )
+    console.print(table)
+    state = "interrupted, saved" if result.interrupted else "done"
+    console.print(
+        f"{state}: {result.steps} steps, {result.updates} updates, "
+        f"{result.wall_time_s / 60:.1f} min; best policy {result.best_policy}; "
+        f"resume with --resume {result.out}"
+    )

@@ -1,0 +1,83 @@
+"""A compact replay buffer for the shaping observations, with a reserved demonstration part.
+
+SB3's ``DictReplayBuffer`` stores the three 32 x 32 maps of observation and next observation as
+float32: ~25 kB a transition, 2.5 GB per 100k. Here the masks are stored as uint8 (they are
+exactly 0 or 1) and the height difference as int8 in steps of 1/127 of its range (0.2 mm at the
+default 25 mm scale): 6 kB a transition. The first ``demo_rows`` rows can be reserved for
+demonstrations, which the ring then never overwrites.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.buffers import DictReplayBuffer
+
+QUANT = 127.0
+"""int8 steps per unit of the normalised height difference."""
+MASK_KEYS = ("ee_mask", "goal_mask")
+DIFF_KEY = "height_diff"
+
+
+def quantise(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Compact copies of the map entries; vectors stay float32."""
+    out = dict(obs)
+    out[DIFF_KEY] = np.rint(np.clip(obs[DIFF_KEY], -1.0, 1.0) * QUANT).astype(np.int8)
+    for key in MASK_KEYS:
+        out[key] = (obs[key] > 0.5).astype(np.uint8)
+    return out
+
+
+def dequantise(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """float32 observations from :func:`quantise`'s output."""
+    out = dict(obs)
+    out[DIFF_KEY] = obs[DIFF_KEY].astype(np.float32) / np.float32(QUANT)
+    for key in MASK_KEYS:
+        out[key] = obs[key].astype(np.float32)
+    return out
+
+
+class CompactReplayBuffer(DictReplayBuffer):
+    """``DictReplayBuffer`` with int8/uint8 maps and optional reserved demonstration rows.
+
+    Parameters are those of ``DictReplayBuffer``; the SB3 algorithms construct it through
+    ``replay_buffer_class``. ``buffer_size`` counts transitions of all envs together.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        dtypes = {DIFF_KEY: np.int8, **{key: np.uint8 for key in MASK_KEYS}}
+        for store in (self.observations, self.next_observations):
+            for key, dtype in dtypes.items():
+                # np.zeros is lazily committed, so the float32 arrays never cost memory.
+                store[key] = np.zeros(store[key].shape, dtype=dtype)
+        self.demo_rows = 0
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
+        super().add(quantise(obs), quantise(next_obs), action, reward, done, infos)
+        if self.pos == 0 and self.full:
+            self.pos = self.demo_rows
+
+    def reserve_demonstrations(self) -> None:
+        """Keep every row written so far (the demonstrations) out of the ring from now on."""
+        if self.full:
+            raise ValueError("the demonstrations fill the whole replay buffer")
+        self.demo_rows = self.pos
+
+    def _normalize_obs(self, obs, env=None):  # type: ignore[override]
+        return super()._normalize_obs(dequantise(obs), env)
+
+    def sample_demonstrations(self, batch_size: int, rng: np.random.Generator):
+        """``(observations, actions)`` float32 arrays of random demonstration transitions."""
+        rows = rng.integers(0, self.demo_rows, size=batch_size)
+        envs = rng.integers(0, self.n_envs, size=batch_size)
+        obs = dequantise({k: v[rows, envs] for k, v in self.observations.items()})
+        return obs, self.actions[rows, envs]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the stored transitions."""
+        arrays = [*self.observations.values(), *self.next_observations.values()]
+        arrays += [self.actions, self.rewards, self.dones, self.timeouts]
+        return int(sum(a.nbytes for a in arrays))

@@ -1,0 +1,297 @@
+"""Training configurations: encoders, algorithm hyperparameters, presets and the paper's variants.
+
+Everything here is a frozen dataclass of plain values, so that a configuration round-trips
+through the JSON header of a policy file and through ``--resume``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from sandshape.env.config import EnvConfig, RewardConfig, ShapingReward
+from sandshape.errors import ConfigError
+
+ALGORITHMS = ("tqc", "sac", "td3")
+"""Off-policy algorithms ``sandshape train`` knows."""
+
+
+@dataclass(frozen=True)
+class EncoderSpec:
+    """A height-map encoder (an SB3 features extractor), see :mod:`sandshape.rl.encoders`.
+
+    Parameters
+    ----------
+    kind : str
+        "gated": [height difference, tool mask] -> CNN -> ``map_features``, goal mask -> CNN ->
+        ``map_features``, gate = first * sigmoid(second); "cnn": one CNN over all three maps, no
+        gate (the ABL-CNN ablation).
+    channels, kernels, strides : tuple of int
+        Output channels, kernel sizes and strides of the convolutions of each CNN (padding 1).
+    map_features : int
+        Features of each CNN branch.
+    ee_features : int
+        Width of the two-layer MLP over the current and previous end-effector positions.
+    features_dim : int
+        Output of the final projection, the input of the actor and critic heads.
+    """
+
+    kind: str = "gated"
+    channels: tuple[int, ...] = (16, 32)
+    kernels: tuple[int, ...] = (4, 3)
+    strides: tuple[int, ...] = (4, 2)
+    map_features: int = 64
+    ee_features: int = 32
+    features_dim: int = 128
+
+    def __post_init__(self) -> None:
+        for name in ("channels", "kernels", "strides"):
+            object.__setattr__(self, name, tuple(int(v) for v in getattr(self, name)))
+        if self.kind not in ("gated", "cnn"):
+            raise ConfigError(f"encoder kind must be 'gated' or 'cnn', got {self.kind!r}")
+        if not (len(self.channels) == len(self.kernels) == len(self.strides) >= 1):
+            raise ConfigError("encoder channels, kernels and strides need one entry per layer")
+        if min(self.channels + self.kernels + self.strides) < 1:
+            raise ConfigError("encoder channels, kernels and strides must be >= 1")
+        if min(self.map_features, self.ee_features, self.features_dim) < 1:
+            raise ConfigError("encoder feature sizes must be >= 1")
+
+
+ENCODERS: dict[str, EncoderSpec] = {
+    # The paper's gated CNN: two 3 x 3 / stride-2 convolutions (8, 16 channels) per branch.
+    "gated": EncoderSpec("gated", (8, 16), (3, 3), (2, 2), 64, 64, 128),
+    # ABL-CNN: the same CNN over the three maps stacked, no gate.
+    "cnn": EncoderSpec("cnn", (8, 16), (3, 3), (2, 2), 64, 64, 128),
+    # CPU default: a 4 x 4 / stride-4 patch layer (16 channels keep the tool's position inside
+    # each patch), then 3 x 3 / stride 2: 32 -> 8 -> 4. About half the paper CNN's time.
+    "compact": EncoderSpec(),
+    # The compact CNN without the gate (ABL-CNN of the CPU preset).
+    "compact-cnn": EncoderSpec(kind="cnn"),
+}
+"""Encoders by ``--encoder`` name."""
+
+
+def encoder_spec(name: str) -> EncoderSpec:
+    """The named encoder; raises ConfigError on an unknown name."""
+    if name not in ENCODERS:
+        raise ConfigError(f"unknown encoder {name!r}; choose from " + ", ".join(ENCODERS))
+    return ENCODERS[name]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Parameters
+    ----------
+    algo : str
+        "tqc", "sac" or "td3".
+    reward : str
+        Shaping term, "delta" or "progressive" ("prog").
+    movement : bool
+        Add the goal-area movement reward; False is the NO-M ablation.
+    encoder : str
+        Name in :data:`ENCODERS`.
+    steps : int
+        Environment transitions to collect (all envs together).
+    envs : int
+        Boxes in the one batched VecEnv.
+    seed : int
+        Seed of the network initialisation, the episode draws and the validation split.
+    buffer_size : int
+        Replay capacity [transitions].
+    batch_size : int
+        Transitions per gradient step.
+    learning_rate : float
+        Adam step size of actor and critic.
+    gamma, tau : float
+        Discount and target-network averaging rate.
+    net_arch : tuple of int
+        Hidden layers of the actor and critic heads.
+    learning_starts : int
+        Transitions collected before the first gradient step.
+    train_freq : int
+        VecEnv steps between gradient phases.
+    gradient_steps : int
+        Gradient steps per phase; the update-to-data ratio is
+        ``gradient_steps / (train_freq * envs)``.
+    action_noise : float
+        Std of the Gaussian exploration noise of TD3 (and of the SAC/TQC demonstrator mix).
+    n_critics, n_quantiles, top_quantiles_to_drop : int
+        TQC's critics, quantiles per critic and quantiles dropped per critic.
+    ent_coef : str
+        SAC/TQC entropy coefficient: "auto", "auto_<initial>" or a fixed number.
+    reward_scale : float
+        Rewards are multiplied by this before they reach the learner (the environment's own
+        rewards are hundreds per episode; the critic fits unit-sized values much faster).
+    torch_threads : int
+        Intra-op threads of torch.
+    demos : int
+        Episodes of B-CPP demonstrations kept in a reserved part of the replay buffer.
+    bc_steps : int
+        Behaviour-cloning gradient steps of the actor on the demonstrations before RL.
+    bc_batch_size : int
+        Transitions per behaviour-cloning step.
+    demo_tool_depth : str
+        B-CPP's tool depth rule for the demonstrations ("lowest" reaches every covered cell
+        and leaves the smallest Height Diff of the three on the training goals).
+    critic_warmup : int
+        Gradient steps on the demonstrations with the actor frozen before RL starts, so the
+        critic knows the cloned policy's values before it steers the actor.
+    eval_every : int
+        Transitions between validations.
+    eval_episodes : int
+        Validation episodes (paired, from the validation split of the training goals).
+    val_fraction : float
+        Share of the training goals held out for validation.
+    """
+
+    algo: str = "tqc"
+    reward: str = "delta"
+    movement: bool = True
+    encoder: str = "compact"
+    steps: int = 200_000
+    envs: int = 32
+    seed: int = 0
+    buffer_size: int = 100_000
+    batch_size: int = 256
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    net_arch: tuple[int, ...] = (256, 256)
+    learning_starts: int = 2_000
+    train_freq: int = 1
+    gradient_steps: int = 2
+    action_noise: float = 0.2
+    n_critics: int = 2
+    n_quantiles: int = 25
+    top_quantiles_to_drop: int = 2
+    ent_coef: str = "auto"
+    reward_scale: float = 0.01
+    torch_threads: int = 1
+    demos: int = 0
+    bc_steps: int = 0
+    bc_batch_size: int = 512
+    demo_tool_depth: str = "lowest"
+    critic_warmup: int = 0
+    eval_every: int = 20_000
+    eval_episodes: int = 100
+    val_fraction: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
+        reward = "progressive" if self.reward == "prog" else self.reward
+        object.__setattr__(self, "reward", ShapingReward(reward).value)
+        if self.algo not in ALGORITHMS:
+            raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
+        encoder_spec(self.encoder)
+        positive = ("steps", "envs", "buffer_size", "batch_size", "train_freq", "eval_every")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("learning_starts", "gradient_steps", "demos", "bc_steps", "critic_warmup"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 < self.val_fraction < 1.0:
+            raise ConfigError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
+        if self.reward_scale <= 0 or self.learning_rate <= 0:
+            raise ConfigError("reward_scale and learning_rate must be > 0")
+        from sandshape.planners.bcpp import ToolDepth
+
+        ToolDepth(self.demo_tool_depth)
+        if self.demos * 40 >= self.buffer_size:
+            raise ConfigError("the demonstrations must leave room in the replay buffer")
+
+    @property
+    def update_to_data(self) -> float:
+        """Gradient steps per collected transition."""
+        return self.gradient_steps / (self.train_freq * self.envs)
+
+    def env_config(self) -> EnvConfig:
+        """The environment this run trains in."""
+        return EnvConfig(reward=RewardConfig(shaping=self.reward, movement=self.movement))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown training options {unknown}")
+        return cls(**data)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper's hyperparameters exactly: one env, one gradient step per transition.
+    "paper": dict(
+        encoder="gated",
+        envs=1,
+        buffer_size=100_000,
+        batch_size=256,
+        learning_rate=3e-4,
+        gamma=0.99,
+        tau=0.005,
+        net_arch=(512, 256, 128),
+        learning_starts=10_000,
+        train_freq=1,
+        gradient_steps=1,
+        action_noise=0.2,
+        reward_scale=1.0,
+        torch_threads=2,
+        demos=0,
+        bc_steps=0,
+        critic_warmup=0,
+    ),
+    # CPU preset: compact encoder, 32 envs in one VecEnv, 1/16 update-to-data ratio, B-CPP
+    # demonstrations cloned first and kept in the replay buffer.
+    "fast": dict(
+        encoder="compact",
+        envs=32,
+        buffer_size=200_000,
+        batch_size=256,
+        net_arch=(256, 256),
+        learning_starts=0,
+        train_freq=1,
+        gradient_steps=2,
+        reward_scale=0.01,
+        ent_coef="auto_0.01",
+        action_noise=0.1,
+        torch_threads=1,
+        demos=1500,
+        bc_steps=6000,
+        critic_warmup=2000,
+    ),
+}
+"""``--preset`` name -> option overrides of :class:`TrainConfig`."""
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "DELTA": dict(algo="tqc", reward="delta", movement=True),
+    "PROG": dict(algo="tqc", reward="progressive", movement=True),
+    "NO-M": dict(algo="tqc", reward="delta", movement=False),
+    "ABL-CNN": dict(algo="tqc", reward="delta", movement=True, encoder="cnn"),
+    "SAC": dict(algo="sac", reward="delta", movement=True),
+    "TD3": dict(algo="td3", reward="delta", movement=True),
+}
+"""The paper's variants (its Table I and ablations) as option overrides on a preset."""
+
+
+def variant_config(
+    preset: str = "fast", variant: str | None = None, **overrides: Any
+) -> TrainConfig:
+    """A preset, then a named variant, then explicit overrides (None values are skipped)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; choose from " + ", ".join(PRESETS))
+    options: dict[str, Any] = dict(PRESETS[preset])
+    if variant is not None:
+        key = variant.upper()
+        if key not in VARIANTS:
+            raise ConfigError(f"unknown variant {variant!r}; choose from " + ", ".join(VARIANTS))
+        encoder = options.get("encoder")
+        options.update(VARIANTS[key])
+        # ABL-CNN swaps the gated encoder for the ungated one of the same size.
+        if key == "ABL-CNN" and encoder == "compact":
+            options["encoder"] = "compact-cnn"
+    options.update({k: v for k, v in overrides.items() if v is not None})
+    return replace(TrainConfig(), **options)

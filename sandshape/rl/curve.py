@@ -1,0 +1,54 @@
+"""The learning curve: validation metrics against environment steps, B-CPP for reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+LABELS = {
+    "height_diff_mm": "Height Diff [mm]",
+    "changed_pct": "Changed [%]",
+    "execution_steps": "Execution [steps]",
+}
+
+
+def plot_learning_curve(
+    history: list[dict], reference: dict[str, float] | None, path: str | Path, title: str = ""
+) -> Path:
+    """Write a PNG of the validation metrics over training; returns its path.
+
+    Parameters
+    ----------
+    history : list of dict
+        Validations: ``steps``, ``wall_time_s`` and the three metrics.
+    reference : dict, optional
+        B-CPP's metrics on the same validation episodes (dashed lines).
+    path : str or pathlib.Path
+        Output PNG (written via a temporary file and renamed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sandshape.rl.policy_file import _atomic_write
+
+    steps = [h["steps"] / 1000 for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
+    for ax, (key, label) in zip(axes, LABELS.items(), strict=True):
+        ax.plot(steps, [h[key] for h in history], "o-", ms=3, label="policy (validation)")
+        if reference:
+            ax.axhline(reference[key], color="k", ls="--", lw=1, label="B-CPP")
+        ax.set_xlabel("environment steps [thousands]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if history:
+        last = history[-1]
+        axes[0].set_title(f"{last['wall_time_s'] / 60:.0f} min, {last.get('updates', 0)} updates")
+    axes[-1].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    out = _atomic_write(
+        Path(path).with_suffix(".png"), lambda tmp: fig.savefig(tmp, dpi=110, format="png")
+    )
+    plt.close(fig)
+    return out

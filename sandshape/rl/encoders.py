@@ -1,0 +1,96 @@
+"""Height-map encoders as Stable-Baselines3 features extractors.
+
+The observation is a dict of the end-effector positions (3 + 3) and three 1 x H x W maps in
+[-1, 1]: height difference, tool mask and goal mask. SB3's own ``CombinedExtractor`` treats
+float 1 x 32 x 32 boxes as images once ``normalize_images=False`` and sends them into NatureCNN,
+whose 8 x 8 / stride 4 stem leaves nothing of a 32 x 32 map; these extractors are sized for it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from sandshape.rl.config import EncoderSpec
+
+MAP_KEYS = ("height_diff", "ee_mask", "goal_mask")
+VECTOR_KEYS = ("ee_pos", "ee_pos_prev")
+
+
+def conv_stack(in_channels: int, spec: EncoderSpec, grid: tuple[int, int]) -> nn.Sequential:
+    """Convolutions (padding 1, ReLU) -> flatten -> linear ``spec.map_features`` -> ReLU."""
+    layers: list[nn.Module] = []
+    channels = in_channels
+    for out, kernel, stride in zip(spec.channels, spec.kernels, spec.strides, strict=True):
+        layers += [nn.Conv2d(channels, out, kernel, stride=stride, padding=1), nn.ReLU()]
+        channels = out
+    convs = nn.Sequential(*layers, nn.Flatten())
+    with torch.no_grad():
+        flat = convs(torch.zeros(1, in_channels, *grid)).shape[1]
+    return nn.Sequential(convs, nn.Linear(flat, spec.map_features), nn.ReLU())
+
+
+class MapEncoder(BaseFeaturesExtractor):
+    """Gated CNN (the paper's encoder) or one plain CNN (ABL-CNN), plus an EE-vector MLP.
+
+    gated: ``f = CNN_a([H_d, EE mask]) * sigmoid(CNN_b(goal mask))``; cnn: ``f = CNN([H_d, EE
+    mask, goal mask])``. Then ``features = ReLU(W [f, MLP(ee_pos, ee_pos_prev)])``.
+
+    Parameters
+    ----------
+    observation_space : gymnasium.spaces.Dict
+        The environment's observation space.
+    spec : EncoderSpec or dict
+        Layer sizes; a dict is what a policy file's JSON header holds.
+    """
+
+    def __init__(self, observation_space: spaces.Dict, spec: EncoderSpec | dict[str, Any]) -> None:
+        spec = spec if isinstance(spec, EncoderSpec) else EncoderSpec(**spec)
+        super().__init__(observation_space, spec.features_dim)
+        self.spec = spec
+        grid = tuple(observation_space["height_diff"].shape[-2:])
+        if spec.kind == "gated":
+            self.surface = conv_stack(2, spec, grid)
+            self.goal = conv_stack(1, spec, grid)
+        else:
+            self.surface = conv_stack(3, spec, grid)
+            self.goal = None
+        width = spec.ee_features
+        self.ee = nn.Sequential(nn.Linear(6, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        self.project = nn.Sequential(
+            nn.Linear(spec.map_features + spec.ee_features, spec.features_dim), nn.ReLU()
+        )
+        self.last_gate: torch.Tensor | None = None
+
+    def map_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The (gated) map features ``(B, map_features)``."""
+        if self.goal is None:
+            return self.surface(torch.cat([obs[k] for k in MAP_KEYS], dim=1))
+        surface = self.surface(torch.cat([obs["height_diff"], obs["ee_mask"]], dim=1))
+        gate = torch.sigmoid(self.goal(obs["goal_mask"]))
+        self.last_gate = gate.detach()
+        return surface * gate
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        ee = self.ee(torch.cat([obs[k] for k in VECTOR_KEYS], dim=1))
+        return self.project(torch.cat([self.map_features(obs), ee], dim=1))
+
+
+def policy_kwargs(spec: EncoderSpec, algo: str, net_arch: tuple[int, ...], **extra: Any) -> dict:
+    """``policy_kwargs`` for SB3's ``MultiInputPolicy`` with a :class:`MapEncoder`.
+
+    The maps are already in [-1, 1], so ``normalize_images`` is off; the features extractor
+    is not shared between actor and critic (SB3's default for off-policy algorithms).
+    """
+    kwargs: dict[str, Any] = {
+        "features_extractor_class": MapEncoder,
+        "features_extractor_kwargs": {"spec": spec},
+        "net_arch": list(net_arch),
+        "normalize_images": False,
+        **extra,
+    }
+    return kwargs

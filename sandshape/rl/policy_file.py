@@ -1,0 +1,268 @@
+"""Policy files: the actor's weights in safetensors, everything needed to rebuild it in JSON.
+
+A policy file is one ``.safetensors`` file. Its metadata entry ``"sandshape"`` holds a JSON
+header: the algorithm, the encoder and network spec, the observation settings, the full
+``EnvConfig`` the policy was trained in, and provenance (steps, wall time, seed, git revision,
+command, validation metrics). Loading rebuilds the SB3 actor from the header and copies the
+tensors in; nothing is unpickled. SB3's own ``.zip`` files unpickle Python objects on load, so
+:func:`import_sb3_zip` converts one only when the caller says it trusts the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from torch import nn
+
+from sandshape.env.config import EnvConfig
+from sandshape.env.observations import action_space, observation_space
+from sandshape.errors import ConfigError
+from sandshape.rl.config import ALGORITHMS, EncoderSpec
+from sandshape.rl.encoders import MapEncoder
+from sandshape.rl.errors import PolicyFileError
+from sandshape.rl.serialize import env_config_from_dict, env_config_to_dict
+
+FORMAT = "sandshape-policy"
+VERSION = 1
+META_KEY = "sandshape"
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """What rebuilds an actor: algorithm, encoder, heads and the environment's settings."""
+
+    algo: str
+    encoder: EncoderSpec
+    net_arch: tuple[int, ...]
+    env_config: EnvConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        rows, cols = self.env_config.sand.grid_shape
+        return {
+            "algo": self.algo,
+            "encoder": {
+                k: list(v) if isinstance(v, tuple) else v for k, v in self.encoder.__dict__.items()
+            },
+            "net_arch": list(self.net_arch),
+            "observation": {
+                "keys": sorted(observation_space(self.env_config).spaces),
+                "grid": [rows, cols],
+                "height_diff_scale_mm": self.env_config.height_diff_scale_mm,
+                "height_source": self.env_config.height_source.value,
+            },
+            "env_config": env_config_to_dict(self.env_config),
+        }
+
+    @classmethod
+    def from_dict(cls, header: dict[str, Any]) -> PolicySpec:
+        try:
+            algo = header["algo"]
+            if algo not in ALGORITHMS:
+                raise ConfigError(f"unknown algorithm {algo!r}")
+            encoder = EncoderSpec(**header["encoder"])
+            net_arch = tuple(int(v) for v in header["net_arch"])
+            env_config = env_config_from_dict(header["env_config"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise PolicyFileError(f"its header does not describe a policy ({err})") from None
+        return cls(algo, encoder, net_arch, env_config)
+
+
+def policy_class(algo: str):
+    """The SB3 policy class of ``algo``."""
+    if algo == "tqc":
+        from sb3_contrib.tqc.policies import MultiInputPolicy
+    elif algo == "sac":
+        from stable_baselines3.sac.policies import MultiInputPolicy
+    else:
+        from stable_baselines3.td3.policies import MultiInputPolicy
+    return MultiInputPolicy
+
+
+def build_actor(spec: PolicySpec) -> nn.Module:
+    """A fresh SB3 actor of ``spec`` (random weights), in eval mode."""
+    from sandshape.rl.encoders import policy_kwargs
+
+    kwargs = policy_kwargs(spec.encoder, spec.algo, spec.net_arch)
+    policy = policy_class(spec.algo)(
+        observation_space(spec.env_config), action_space(), lambda _: 0.0, **kwargs
+    )
+    return policy.actor.eval()
+
+
+def _atomic_write(path: Path, write) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; these files are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def save_policy(
+    path: str | Path, actor: nn.Module, spec: PolicySpec, provenance: dict[str, Any]
+) -> Path:
+    """Write ``actor``'s weights and the header atomically (temporary file + rename).
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+    """
+    from safetensors.torch import save_file
+
+    tensors = {k: v.detach().cpu().contiguous().clone() for k, v in actor.state_dict().items()}
+    header = {"format": FORMAT, "version": VERSION, **spec.to_dict(), "provenance": provenance}
+    metadata = {META_KEY: json.dumps(header, sort_keys=True)}
+    return _atomic_write(Path(path), lambda tmp: save_file(tensors, tmp, metadata=metadata))
+
+
+@dataclass
+class LoadedPolicy:
+    """A policy rebuilt from a file."""
+
+    actor: nn.Module
+    spec: PolicySpec
+    header: dict[str, Any]
+    path: Path
+
+    @property
+    def observation_space(self) -> spaces.Dict:
+        return observation_space(self.spec.env_config)
+
+
+def read_header(path: str | Path) -> dict[str, Any]:
+    """The JSON header of a policy file; raises PolicyFileError on anything else."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyFileError(f"policy file {path} does not exist")
+    if path.suffix == ".zip":
+        raise PolicyFileError(
+            f"{path} is a Stable-Baselines3 .zip, which unpickles code on load; convert it with "
+            "'sandshape train --import-sb3 FILE --trust --out DIR' if you trust its source"
+        )
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            metadata = handle.metadata() or {}
+    except Exception as err:  # safetensors raises its own error types and OSError
+        raise PolicyFileError(
+            f"{path} is not a readable policy file (corrupt, truncated or not safetensors: "
+            f"{str(err).splitlines()[0] if str(err) else type(err).__name__})"
+        ) from None
+    if META_KEY not in metadata:
+        raise PolicyFileError(f"{path} is a safetensors file but not a sandshape policy")
+    try:
+        header = json.loads(metadata[META_KEY])
+    except json.JSONDecodeError:
+        raise PolicyFileError(f"{path} has a corrupt policy header (invalid JSON)") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise PolicyFileError(f"{path} is a safetensors file but not a sandshape policy")
+    if header.get("version") != VERSION:
+        raise PolicyFileError(
+            f"{path} is policy format version {header.get('version')}, this sandshape reads "
+            f"version {VERSION}"
+        )
+    return header
+
+
+def load_policy(path: str | Path) -> LoadedPolicy:
+    """Rebuild the actor of a policy file without unpickling anything.
+
+    Raises
+    ------
+    PolicyFileError
+        If the file is missing, corrupt, truncated, foreign, or its weights do not match the
+        network its header describes.
+    """
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    header = read_header(path)
+    try:
+        spec = PolicySpec.from_dict(header)
+    except PolicyFileError as err:
+        raise PolicyFileError(f"{path}: {err}") from None
+    try:
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as err:
+        raise PolicyFileError(f"{path} has corrupt weights ({err})") from None
+    actor = build_actor(spec)
+    expected = actor.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    extra = sorted(set(tensors) - set(expected))
+    shapes = [k for k in expected if k in tensors and tensors[k].shape != expected[k].shape]
+    if missing or extra or shapes:
+        detail = (missing and f"missing {missing[:3]}") or (extra and f"unexpected {extra[:3]}")
+        detail = detail or f"shape of {shapes[:3]}"
+        raise PolicyFileError(
+            f"{path}: the weights do not match the network in its header ({detail})"
+        )
+    if not all(torch.isfinite(t).all() for t in tensors.values() if t.is_floating_point()):
+        raise PolicyFileError(f"{path} has non-finite weights")
+    actor.load_state_dict(tensors, strict=True)
+    return LoadedPolicy(actor.eval(), spec, header, path)
+
+
+def actor_actions(
+    actor: nn.Module, algo: str, obs: dict[str, np.ndarray], deterministic: bool = True
+) -> np.ndarray:
+    """Actions ``(B, 3)`` in [-1, 1] for a batched observation, one forward pass."""
+    tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
+    with torch.no_grad():
+        actions = actor(tensors) if algo == "td3" else actor(tensors, deterministic=deterministic)
+    return actions.numpy().astype(np.float64)
+
+
+def import_sb3_zip(
+    zip_path: str | Path, out: str | Path, algo: str, trust: bool, provenance: dict[str, Any]
+) -> Path:
+    """Convert a Stable-Baselines3 ``.zip`` (trained with :class:`MapEncoder`) to a policy file.
+
+    SB3 archives contain pickled Python objects, which can run arbitrary code when loaded, so
+    this refuses unless ``trust`` is True.
+    """
+    if not trust:
+        raise ConfigError(
+            "an SB3 .zip unpickles Python objects on load, which can run arbitrary code; pass "
+            "--trust only for a file from a source you trust"
+        )
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm {algo!r}; choose from tqc, sac, td3")
+    model_class = _model_class(algo)
+    try:
+        model = model_class.load(str(zip_path), device="cpu")
+    except Exception as err:
+        raise PolicyFileError(f"{zip_path} is not a loadable SB3 {algo} model ({err})") from None
+    extractor = model.actor.features_extractor
+    if not isinstance(extractor, MapEncoder):
+        raise PolicyFileError(f"{zip_path} does not use sandshape's MapEncoder")
+    net_arch = tuple(model.policy.net_arch if isinstance(model.policy.net_arch, list) else [])
+    env_config = getattr(model, "sandshape_env_config", None) or EnvConfig()
+    spec = PolicySpec(algo, extractor.spec, net_arch, env_config)
+    return save_policy(out, model.actor, spec, {**provenance, "imported_from": str(zip_path)})
+
+
+def _model_class(algo: str):
+    if algo == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
+    from stable_baselines3 import SAC, TD3
+
+    return {"sac": SAC, "td3": TD3}[algo]

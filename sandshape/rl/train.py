@@ -1,0 +1,504 @@
+"""Training: one batched VecEnv, an SB3 off-policy learner, B-CPP warm start, validation.
+
+The learner is the bottleneck on a CPU (tens of gradient steps per second against tens of
+thousands of simulator steps), so a run is organised around gradient steps: many envs in one
+VecEnv, a chosen update-to-data ratio, a compact replay buffer, and optionally B-CPP
+demonstrations that are cloned into the actor, evaluated by the critic with the actor frozen,
+and kept in a reserved part of the replay buffer while off-policy learning continues.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from sandshape.env import SandShapingVecEnv
+from sandshape.env.sand_env import load_default_goals
+from sandshape.errors import ConfigError
+from sandshape.goals import GoalSet
+from sandshape.planners.bcpp import BcppConfig, BcppStrategy
+from sandshape.rl import checkpoint as ckpt
+from sandshape.rl.buffer import CompactReplayBuffer
+from sandshape.rl.config import TrainConfig, encoder_spec
+from sandshape.rl.curve import plot_learning_curve
+from sandshape.rl.demos import collect_demonstrations
+from sandshape.rl.encoders import policy_kwargs
+from sandshape.rl.policy_file import LoadedPolicy, PolicySpec, _atomic_write, save_policy
+from sandshape.rl.strategy import RlConfig, RlStrategy
+from sandshape.rl.validation import split_goals, validate
+
+BEST_POLICY = "best.safetensors"
+LAST_POLICY = "policy.safetensors"
+CONFIG_FILE = "config.json"
+HISTORY_FILE = "history.json"
+CURVE_FILE = "learning_curve.png"
+
+
+class ScaledReward(VecEnvWrapper):
+    """Multiplies rewards by a constant before the learner sees them."""
+
+    def __init__(self, venv, scale: float) -> None:
+        super().__init__(venv)
+        self.scale = scale
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, reward, done, infos = self.venv.step_wait()
+        return obs, reward * np.float32(self.scale), done, infos
+
+
+class _FrozenOptimizer(torch.optim.Optimizer):
+    """Stands in for the actor's optimiser while the critic warms up: steps change nothing."""
+
+    def __init__(self, params) -> None:
+        super().__init__(params, {"lr": 0.0})
+
+    def step(self, closure=None):  # noqa: D102
+        return None
+
+
+def git_revision() -> str:
+    """The sandshape checkout's commit (with ``-dirty`` for local changes), or "unknown"."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return rev + ("-dirty" if dirty else "")
+
+
+def model_class(algo: str):
+    """The SB3 algorithm class of ``algo``."""
+    if algo == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
+    from stable_baselines3 import SAC, TD3
+
+    return {"sac": SAC, "td3": TD3}[algo]
+
+
+def build_model(config: TrainConfig, env, tensorboard: Path | None):
+    """The SB3 model of ``config`` on ``env`` (a VecEnv), with the compact replay buffer."""
+    extra: dict[str, Any] = {"n_critics": config.n_critics}
+    algo_kwargs: dict[str, Any] = {}
+    if config.algo == "tqc":
+        extra["n_quantiles"] = config.n_quantiles
+        algo_kwargs["top_quantiles_to_drop_per_net"] = config.top_quantiles_to_drop
+    if config.algo in ("tqc", "sac"):
+        algo_kwargs["ent_coef"] = config.ent_coef
+    noise = None
+    if config.action_noise > 0:
+        noise = NormalActionNoise(np.zeros(3), np.full(3, config.action_noise))
+    model = model_class(config.algo)(
+        "MultiInputPolicy",
+        env,
+        learning_rate=config.learning_rate,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.tau,
+        gamma=config.gamma,
+        train_freq=(config.train_freq, "step"),
+        gradient_steps=config.gradient_steps,
+        action_noise=noise,
+        replay_buffer_class=CompactReplayBuffer,
+        policy_kwargs=policy_kwargs(
+            encoder_spec(config.encoder), config.algo, config.net_arch, **extra
+        ),
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+        **algo_kwargs,
+    )
+    if tensorboard is not None:
+        model.set_logger(configure(str(tensorboard), ["tensorboard", "csv"]))
+    return model
+
+
+def policy_spec(config: TrainConfig) -> PolicySpec:
+    """What a policy file of this run records to rebuild its actor."""
+    return PolicySpec(
+        config.algo, encoder_spec(config.encoder), config.net_arch, config.env_config()
+    )
+
+
+def behaviour_clone(
+    model, steps: int, batch_size: int, rng: np.random.Generator, log_std: float
+) -> list[float]:
+    """Fit the actor's deterministic action to the demonstrations (mean squared error).
+
+    SAC/TQC actors also learn a state-independent target for their log-std, so that the
+    first off-policy episodes explore around the cloned behaviour instead of drowning it.
+    """
+    buffer: CompactReplayBuffer = model.replay_buffer
+    actor = model.actor
+    actor.set_training_mode(True)
+    optimizer = torch.optim.Adam(actor.parameters(), lr=model.learning_rate)
+    losses = []
+    for _ in range(steps):
+        obs_np, actions_np = buffer.sample_demonstrations(batch_size, rng)
+        obs = {k: torch.as_tensor(v) for k, v in obs_np.items()}
+        target = torch.as_tensor(actions_np)
+        if model.__class__.__name__ == "TD3":
+            loss = torch.nn.functional.mse_loss(actor(obs), target)
+        else:
+            mean, log_std_out, _ = actor.get_action_dist_params(obs)
+            loss = torch.nn.functional.mse_loss(torch.tanh(mean), target)
+            loss = loss + 0.1 * ((log_std_out - log_std) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(float(loss.detach()))
+    actor.set_training_mode(False)
+    if hasattr(model, "actor_target"):
+        model.actor_target.load_state_dict(actor.state_dict())
+    return losses
+
+
+def warm_up_critic(model, steps: int, batch_size: int) -> None:
+    """Gradient steps of the critic on the buffer with the actor frozen."""
+    if steps == 0:
+        return
+    optimizer = model.actor.optimizer
+    model.actor.optimizer = _FrozenOptimizer(model.actor.parameters())
+    try:
+        model.train(gradient_steps=steps, batch_size=batch_size)
+    finally:
+        model.actor.optimizer = optimizer
+
+
+@dataclass
+class TrainResult:
+    """How a run ended."""
+
+    out: Path
+    steps: int
+    updates: int
+    wall_time_s: float
+    history: list[dict] = field(default_factory=list)
+    reference: dict[str, float] = field(default_factory=dict)
+    interrupted: bool = False
+    best_policy: Path | None = None
+
+
+class _Monitor(BaseCallback):
+    """Progress bar, periodic validation + checkpoint, wall-clock limit."""
+
+    def __init__(self, trainer: Trainer) -> None:
+        super().__init__()
+        self.trainer = trainer
+        self.next_eval = 0
+        self.bar = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        t = self.trainer
+        self.next_eval = (self.model.num_timesteps // t.config.eval_every + 1) * t.config.eval_every
+        self.bar = tqdm(
+            total=t.config.steps,
+            initial=self.model.num_timesteps,
+            unit="step",
+            disable=not t.progress,
+            desc=f"train {t.config.algo}",
+            smoothing=0.05,
+        )
+
+    def _on_step(self) -> bool:
+        t = self.trainer
+        self.bar.update(self.model.num_timesteps - self.bar.n)
+        if self.model.num_timesteps >= self.next_eval:
+            self.next_eval += t.config.eval_every
+            entry = t.validate_and_save()
+            self.bar.set_postfix(
+                hd=f"{entry['height_diff_mm']:.2f}", best=f"{t.best['height_diff_mm']:.2f}"
+            )
+        return not t.out_of_time()
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class Trainer:
+    """One training run in ``out`` (fresh or resumed).
+
+    Parameters
+    ----------
+    config : TrainConfig
+        The run.
+    out : pathlib.Path
+        Folder for checkpoints, policy files, TensorBoard logs, history and learning curve.
+    goals : GoalSet, optional
+        Training goals; default the shipped ``goals/train.npz``. A validation split is held
+        out of them; the test goals are never used.
+    command : str
+        The command line, recorded in the policy files.
+    progress : bool
+        Show a progress bar.
+    max_minutes : float
+        Stop (and save) after this much wall time in this process; 0 for no limit.
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        out: Path,
+        goals: GoalSet | None = None,
+        command: str = "",
+        progress: bool = True,
+        max_minutes: float = 0.0,
+    ) -> None:
+        self.config = config
+        self.out = Path(out)
+        self.command = command
+        self.progress = progress
+        self.max_minutes = max_minutes
+        goals = goals if goals is not None else load_default_goals("train")
+        self.train_goals, self.val_goals = split_goals(goals, config.val_fraction, config.seed)
+        self.env_config = config.env_config()
+        self.history: list[dict] = []
+        self.reference: dict[str, float] = {}
+        self.best: dict[str, float] = {"height_diff_mm": float("inf")}
+        self.wall_before = 0.0
+        self.started = time.perf_counter()
+        self.demo_info: dict[str, Any] = {}
+
+    # -- construction ------------------------------------------------------------------------
+    @classmethod
+    def resume(cls, out: Path, steps: int | None = None, **kwargs: Any) -> Trainer:
+        """A trainer continuing the run saved in ``out`` (optionally to a new step total)."""
+        path = Path(out) / CONFIG_FILE
+        if not path.is_file():
+            raise ConfigError(f"{out} holds no training run to resume ({CONFIG_FILE} is missing)")
+        data = json.loads(path.read_text())
+        if steps is not None:
+            data["steps"] = steps
+        trainer = cls(TrainConfig.from_dict(data), Path(out), **kwargs)
+        trainer._resuming = True
+        return trainer
+
+    _resuming = False
+
+    def _setup(self):
+        cfg = self.config
+        torch.set_num_threads(cfg.torch_threads)
+        vec = SandShapingVecEnv(cfg.envs, self.env_config, goals=self.train_goals)
+        vec.seed(cfg.seed)
+        env = ScaledReward(vec, cfg.reward_scale)
+        self.model = build_model(cfg, env, self.out / "tensorboard")
+        self.out.mkdir(parents=True, exist_ok=True)
+        if self._resuming:
+            meta = ckpt.load_checkpoint(self.model, self.out)
+            self.history = meta.get("history", [])
+            self.reference = meta.get("reference", {})
+            self.best = meta.get("best", self.best)
+            self.wall_before = float(meta.get("wall_time_s", 0.0))
+            self.demo_info = meta.get("demonstrations", {})
+            return
+        _atomic_write(
+            self.out / CONFIG_FILE,
+            lambda tmp: Path(tmp).write_text(json.dumps(cfg.to_dict(), indent=1)),
+        )
+        self.reference = validate(
+            BcppStrategy(), self.val_goals, self.env_config, cfg.eval_episodes, cfg.seed
+        )
+        if cfg.demos:
+            self._warm_start()
+        self.validate_and_save()
+
+    def _warm_start(self) -> None:
+        cfg = self.config
+        rng = np.random.default_rng([cfg.seed, 0xDE305])
+        t0 = time.perf_counter()
+        stats = collect_demonstrations(
+            self.model.replay_buffer,
+            self.train_goals,
+            self.env_config,
+            cfg.demos,
+            rng,
+            cfg.reward_scale,
+            BcppConfig(tool_depth=cfg.demo_tool_depth),
+        )
+        self.model.replay_buffer.reserve_demonstrations()
+        t1 = time.perf_counter()
+        losses = behaviour_clone(
+            self.model,
+            cfg.bc_steps,
+            cfg.bc_batch_size,
+            rng,
+            float(np.log(max(cfg.action_noise, 1e-3))),
+        )
+        t2 = time.perf_counter()
+        warm_up_critic(self.model, cfg.critic_warmup, cfg.batch_size)
+        t3 = time.perf_counter()
+        self.demo_info = {
+            "episodes": stats.episodes,
+            "transitions": stats.transitions,
+            "mean_return_scaled": stats.mean_return,
+            "collect_s": t1 - t0,
+            "bc_steps": cfg.bc_steps,
+            "bc_final_loss": float(np.mean(losses[-50:] or [0.0])),
+            "bc_s": t2 - t1,
+            "critic_warmup_steps": cfg.critic_warmup,
+            "critic_warmup_s": t3 - t2,
+        }
+        for key, value in self.demo_info.items():
+            self.model.logger.record(f"warm_start/{key}", value)
+
+    # -- bookkeeping -------------------------------------------------------------------------
+    def wall_time(self) -> float:
+        return self.wall_before + time.perf_counter() - self.started
+
+    def out_of_time(self) -> bool:
+        return self.max_minutes > 0 and time.perf_counter() - self.started > 60 * self.max_minutes
+
+    def provenance(self, metrics: dict[str, float]) -> dict[str, Any]:
+        return {
+            "steps": int(self.model.num_timesteps),
+            "gradient_updates": int(self.model._n_updates),
+            "wall_time_s": round(self.wall_time(), 1),
+            "seed": self.config.seed,
+            "git_revision": git_revision(),
+            "command": self.command,
+            "train_config": self.config.to_dict(),
+            "validation": {
+                **metrics,
+                "episodes": self.config.eval_episodes,
+                "goals": len(self.val_goals),
+            },
+            "validation_bcpp": self.reference,
+            "demonstrations": self.demo_info,
+            "torch_threads": torch.get_num_threads(),
+        }
+
+    def current_policy(self) -> LoadedPolicy:
+        return LoadedPolicy(self.model.actor, policy_spec(self.config), {}, Path("training"))
+
+    def validate_and_save(self) -> dict[str, Any]:
+        """Validate the current actor, keep the best policy, checkpoint, redraw the curve."""
+        strategy = RlStrategy(RlConfig(), policy=self.current_policy())
+        metrics = validate(
+            strategy, self.val_goals, self.env_config, self.config.eval_episodes, self.config.seed
+        )
+        entry = {
+            "steps": int(self.model.num_timesteps),
+            "updates": int(self.model._n_updates),
+            "wall_time_s": round(self.wall_time(), 1),
+            **metrics,
+        }
+        self.history.append(entry)
+        for key, value in metrics.items():
+            self.model.logger.record(f"validation/{key}", value)
+        self.model.logger.record("time/wall_s", entry["wall_time_s"])
+        self.model.logger.dump(self.model.num_timesteps)
+        spec = policy_spec(self.config)
+        if metrics["height_diff_mm"] < self.best["height_diff_mm"]:
+            self.best = entry
+            save_policy(self.out / BEST_POLICY, self.model.actor, spec, self.provenance(metrics))
+        self.save(buffer=True)
+        return entry
+
+    def save(self, buffer: bool = True) -> None:
+        """Checkpoint, last policy, history and learning curve."""
+        meta = {
+            "history": self.history,
+            "reference": self.reference,
+            "best": self.best,
+            "wall_time_s": self.wall_time(),
+            "demonstrations": self.demo_info,
+            "command": self.command,
+        }
+        ckpt.save_checkpoint(self.model, self.out, meta, buffer=buffer)
+        last = self.history[-1] if self.history else {}
+        metrics = {
+            k: last[k] for k in ("height_diff_mm", "changed_pct", "execution_steps") if k in last
+        }
+        save_policy(
+            self.out / LAST_POLICY,
+            self.model.actor,
+            policy_spec(self.config),
+            self.provenance(metrics),
+        )
+        _atomic_write(
+            self.out / HISTORY_FILE,
+            lambda tmp: Path(tmp).write_text(
+                json.dumps({"history": self.history, "bcpp": self.reference}, indent=1)
+            ),
+        )
+        if self.history:
+            plot_learning_curve(
+                self.history,
+                self.reference,
+                self.out / CURVE_FILE,
+                title=f"{self.config.algo.upper()} {self.config.reward}, "
+                f"{self.config.encoder} encoder",
+            )
+
+    # -- the run -----------------------------------------------------------------------------
+    def run(self) -> TrainResult:
+        """Train until ``config.steps`` transitions, the time limit, or Ctrl-C (then save)."""
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+        interrupted = False
+        try:
+            self._setup()
+            remaining = self.config.steps - self.model.num_timesteps
+            if remaining > 0:
+                try:
+                    self.model.learn(
+                        remaining,
+                        callback=_Monitor(self),
+                        reset_num_timesteps=False,
+                        tb_log_name="run",
+                    )
+                except KeyboardInterrupt:
+                    interrupted = True
+            if self.history and self.history[-1]["steps"] != self.model.num_timesteps:
+                self.validate_and_save()
+            else:
+                self.save(buffer=True)
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        best = self.out / BEST_POLICY
+        return TrainResult(
+            self.out,
+            int(self.model.num_timesteps),
+            int(self.model._n_updates),
+            self.wall_time(),
+            self.history,
+            self.reference,
+            interrupted,
+            best if best.is_file() else None,
+        )
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt

@@ -1,0 +1,83 @@
+"""Encoders: output shapes, the gate's range, and SB3's MultiInputPolicy on the env."""
+
+import pytest
+import torch
+from rl_helpers import random_obs
+from sb3_contrib import TQC
+
+from sandshape.env import SandShapingVecEnv
+from sandshape.env.config import EnvConfig
+from sandshape.env.observations import observation_space
+from sandshape.errors import ConfigError
+from sandshape.rl.config import ENCODERS, EncoderSpec, encoder_spec
+from sandshape.rl.encoders import MapEncoder, policy_kwargs
+
+
+@pytest.mark.parametrize("name", sorted(ENCODERS))
+def test_every_encoder_maps_a_batch_to_its_feature_size(name):
+    spec = ENCODERS[name]
+    encoder = MapEncoder(observation_space(EnvConfig()), spec)
+    features = encoder(random_obs(5))
+    assert features.shape == (5, spec.features_dim)
+    assert encoder.features_dim == spec.features_dim
+    assert torch.isfinite(features).all() and (features >= 0).all()  # ReLU projection
+
+
+def test_gate_lies_strictly_between_zero_and_one_and_depends_on_the_goal_mask():
+    encoder = MapEncoder(observation_space(EnvConfig()), encoder_spec("gated"))
+    obs = random_obs(8)
+    encoder.map_features(obs)
+    gate = encoder.last_gate
+    assert gate.shape == (8, 64)
+    assert (gate > 0).all() and (gate < 1).all()
+    other = dict(obs, goal_mask=torch.zeros_like(obs["goal_mask"]))
+    encoder.map_features(other)
+    assert not torch.equal(gate, encoder.last_gate)
+
+
+def test_ungated_encoder_has_no_goal_branch_and_sees_the_goal_mask_in_its_cnn():
+    encoder = MapEncoder(observation_space(EnvConfig()), encoder_spec("cnn"))
+    assert encoder.goal is None
+    assert encoder.surface[0][0].in_channels == 3
+    obs = random_obs(2)
+    changed = dict(obs, goal_mask=1 - obs["goal_mask"])
+    assert not torch.equal(encoder(obs), encoder(changed))
+
+
+def test_paper_encoder_has_two_stride_two_layers_and_64_map_features():
+    spec = encoder_spec("gated")
+    assert spec.kind == "gated" and spec.strides == (2, 2) and spec.map_features == 64
+    encoder = MapEncoder(observation_space(EnvConfig()), spec)
+    flat = encoder.surface[1].in_features
+    assert flat == 16 * 8 * 8  # 32 -> 16 -> 8 cells, 16 channels
+
+
+def test_bad_encoder_specs_are_refused():
+    with pytest.raises(ConfigError, match="kind"):
+        EncoderSpec(kind="resnet")
+    with pytest.raises(ConfigError, match="one entry per layer"):
+        EncoderSpec(channels=(8, 16), kernels=(3,), strides=(2, 2))
+    with pytest.raises(ConfigError, match="unknown encoder"):
+        encoder_spec("vit")
+
+
+def test_sb3_multi_input_policy_trains_on_the_vec_env_with_unnormalised_maps(small_goals):
+    # normalize_images=False would send the 32 x 32 maps into NatureCNN, which cannot take
+    # them; with the MapEncoder the stock MultiInputPolicy trains.
+    vec = SandShapingVecEnv(2, goals=small_goals)
+    vec.seed(0)
+    kwargs = policy_kwargs(encoder_spec("compact"), "tqc", (32, 32), n_quantiles=5)
+    assert kwargs["normalize_images"] is False
+    model = TQC(
+        "MultiInputPolicy",
+        vec,
+        learning_starts=20,
+        batch_size=16,
+        buffer_size=500,
+        policy_kwargs=kwargs,
+        seed=0,
+        device="cpu",
+    )
+    model.learn(60)
+    assert model.num_timesteps == 60
+    assert isinstance(model.actor.features_extractor, MapEncoder)
