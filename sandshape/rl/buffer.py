@@ -53,6 +53,14 @@ class CompactReplayBuffer(DictReplayBuffer):
                 # np.zeros is lazily committed, so the float32 arrays never cost memory.
                 store[key] = np.zeros(store[key].shape, dtype=dtype)
         self.demo_rows = 0
+        # What the demonstrator would have done in each stored state (the executed action can
+        # carry exploration noise); only the reserved rows use it.
+        self.labels = np.zeros(self.actions.shape, dtype=np.float32)
+
+    def add_demonstration(self, obs, next_obs, executed, label, reward, done, infos) -> None:
+        """Store a demonstration transition with the demonstrator's own action ``label``."""
+        self.labels[self.pos] = label
+        self.add(obs, next_obs, executed, reward, done, infos)
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:  # type: ignore[override]
         super().add(quantise(obs), quantise(next_obs), action, reward, done, infos)
@@ -69,15 +77,15 @@ class CompactReplayBuffer(DictReplayBuffer):
         return super()._normalize_obs(dequantise(obs), env)
 
     def sample_demonstrations(self, batch_size: int, rng: np.random.Generator):
-        """``(observations, actions)`` float32 arrays of random demonstration transitions."""
+        """``(observations, labels)``: random demonstration states, the demonstrator's actions."""
         rows = rng.integers(0, self.demo_rows, size=batch_size)
         envs = rng.integers(0, self.n_envs, size=batch_size)
         obs = dequantise({k: v[rows, envs] for k, v in self.observations.items()})
-        return obs, self.actions[rows, envs]
+        return obs, self.labels[rows, envs]
 
     @property
     def nbytes(self) -> int:
         """Bytes held by the stored transitions."""
         arrays = [*self.observations.values(), *self.next_observations.values()]
-        arrays += [self.actions, self.rewards, self.dones, self.timeouts]
+        arrays += [self.actions, self.labels, self.rewards, self.dones, self.timeouts]
         return int(sum(a.nbytes for a in arrays))

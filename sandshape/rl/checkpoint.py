@@ -46,6 +46,7 @@ def save_checkpoint(model, out: Path, meta: dict[str, Any], buffer: bool = True)
         arrays |= {f"next_obs.{k}": v[:rows] for k, v in rb.next_observations.items()}
         arrays |= {"actions": rb.actions[:rows], "rewards": rb.rewards[:rows]}
         arrays |= {"dones": rb.dones[:rows], "timeouts": rb.timeouts[:rows]}
+        arrays |= {"labels": rb.labels[: rb.demo_rows]}
         arrays["counters"] = np.array([rb.pos, int(rb.full), rb.demo_rows], dtype=np.int64)
 
         def write(tmp: str) -> None:
@@ -93,6 +94,7 @@ def load_checkpoint(model, out: Path) -> dict[str, Any]:
                 rb.next_observations[key][:rows] = data[f"next_obs.{key}"]
             for key in ("actions", "rewards", "dones", "timeouts"):
                 getattr(rb, key)[:rows] = data[key]
+            rb.labels[: len(data["labels"])] = data["labels"]
             rb.pos, full, rb.demo_rows = (int(v) for v in data["counters"])
             rb.full = bool(full)
     model.num_timesteps = int(meta["num_timesteps"])

@@ -34,6 +34,10 @@ class EncoderSpec:
         Width of the two-layer MLP over the current and previous end-effector positions.
     features_dim : int
         Output of the final projection, the input of the actor and critic heads.
+    velocity_gain : float
+        When > 0, the EE MLP also gets ``velocity_gain * (ee_pos - ee_pos_prev)``: the last
+        move, amplified (one 4 cm step is 0.25 of the normalised range), so that the sweep
+        direction is easy to read; 0 feeds the two positions only, as the paper does.
     """
 
     kind: str = "gated"
@@ -43,6 +47,7 @@ class EncoderSpec:
     map_features: int = 64
     ee_features: int = 32
     features_dim: int = 128
+    velocity_gain: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("channels", "kernels", "strides"):
@@ -64,9 +69,9 @@ ENCODERS: dict[str, EncoderSpec] = {
     "cnn": EncoderSpec("cnn", (8, 16), (3, 3), (2, 2), 64, 64, 128),
     # CPU default: a 4 x 4 / stride-4 patch layer (16 channels keep the tool's position inside
     # each patch), then 3 x 3 / stride 2: 32 -> 8 -> 4. About half the paper CNN's time.
-    "compact": EncoderSpec(),
+    "compact": EncoderSpec(velocity_gain=4.0),
     # The compact CNN without the gate (ABL-CNN of the CPU preset).
-    "compact-cnn": EncoderSpec(kind="cnn"),
+    "compact-cnn": EncoderSpec(kind="cnn", velocity_gain=4.0),
 }
 """Encoders by ``--encoder`` name."""
 
@@ -135,6 +140,8 @@ class TrainConfig:
     demo_tool_depth : str
         B-CPP's tool depth rule for the demonstrations ("lowest" reaches every covered cell
         and leaves the smallest Height Diff of the three on the training goals).
+    demo_noise : float
+        Std of the noise on the executed actions of half of the demonstration episodes.
     critic_warmup : int
         Gradient steps on the demonstrations with the actor frozen before RL starts, so the
         critic knows the cloned policy's values before it steers the actor.
@@ -173,6 +180,7 @@ class TrainConfig:
     bc_steps: int = 0
     bc_batch_size: int = 512
     demo_tool_depth: str = "lowest"
+    demo_noise: float = 0.3
     critic_warmup: int = 0
     eval_every: int = 20_000
     eval_episodes: int = 100
@@ -181,7 +189,16 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         reward = "progressive" if self.reward == "prog" else self.reward
-        object.__setattr__(self, "reward", ShapingReward(reward).value)
+        from sandshape.planners.bcpp import ToolDepth
+
+        try:
+            object.__setattr__(self, "reward", ShapingReward(reward).value)
+            ToolDepth(self.demo_tool_depth)
+        except ValueError:
+            raise ConfigError(
+                f"unknown reward {self.reward!r} (delta, prog) or demonstration tool depth "
+                f"{self.demo_tool_depth!r} (mean, lowest, highest)"
+            ) from None
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
         encoder_spec(self.encoder)
@@ -196,9 +213,6 @@ class TrainConfig:
             raise ConfigError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
         if self.reward_scale <= 0 or self.learning_rate <= 0:
             raise ConfigError("reward_scale and learning_rate must be > 0")
-        from sandshape.planners.bcpp import ToolDepth
-
-        ToolDepth(self.demo_tool_depth)
         if self.demos * 40 >= self.buffer_size:
             raise ConfigError("the demonstrations must leave room in the replay buffer")
 

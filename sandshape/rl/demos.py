@@ -35,12 +35,17 @@ def collect_demonstrations(
     rng: np.random.Generator,
     reward_scale: float = 1.0,
     planner_config: BcppConfig | None = None,
+    noise: float = 0.0,
+    noisy_share: float = 0.5,
 ) -> DemoStats:
     """Run B-CPP for whole 40-step episodes of the training environment into ``buffer``.
 
     Episodes are drawn like the VecEnv draws them (goal, shift, start in the start cuboid).
     B-CPP follows its plan and then lifts the tool for the rest of the horizon, so that the
-    demonstrations show an episode's end too. ``buffer`` advances one row of ``n_envs``
+    demonstrations show an episode's end too. In a share ``noisy_share`` of the episodes the
+    executed action carries Gaussian noise of std ``noise`` while the stored label stays the
+    planner's own (corrective) action, so that cloning sees states off the planner's path
+    (DART, Laskey et al. 2017). ``buffer`` advances one row of ``n_envs``
     transitions per step, as it does in training; ``episodes`` rounds up to whole rows.
     """
     n_envs = buffer.n_envs
@@ -58,14 +63,24 @@ def collect_demonstrations(
         planner = BcppStrategy(planner_config)
         planner.reset(batch, obs)
         total = np.zeros(n_envs)
+        sigma = np.where(rng.uniform(size=n_envs) < noisy_share, noise, 0.0)[:, None]
         for t in range(env_config.max_steps):
-            actions = planner.act(obs)
-            actions[t >= planner.horizon] = LIFT
-            next_obs, reward, truncated, _ = core.step(actions)
+            labels = planner.act(obs)
+            labels[t >= planner.horizon] = LIFT
+            executed = np.clip(labels + sigma * rng.standard_normal((n_envs, 3)), -1.0, 1.0)
+            next_obs, reward, truncated, _ = core.step(executed)
             reward = reward * reward_scale
             total += reward
             infos = [{"TimeLimit.truncated": bool(done)} for done in truncated]
-            buffer.add(obs, next_obs, actions.astype(np.float32), reward, truncated, infos)
+            buffer.add_demonstration(
+                obs,
+                next_obs,
+                executed.astype(np.float32),
+                labels.astype(np.float32),
+                reward,
+                truncated,
+                infos,
+            )
             obs = next_obs
         returns.append(total)
     return DemoStats(

@@ -60,7 +60,10 @@ class MapEncoder(BaseFeaturesExtractor):
             self.surface = conv_stack(3, spec, grid)
             self.goal = None
         width = spec.ee_features
-        self.ee = nn.Sequential(nn.Linear(6, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        inputs = 9 if spec.velocity_gain > 0 else 6
+        self.ee = nn.Sequential(
+            nn.Linear(inputs, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU()
+        )
         self.project = nn.Sequential(
             nn.Linear(spec.map_features + spec.ee_features, spec.features_dim), nn.ReLU()
         )
@@ -76,7 +79,10 @@ class MapEncoder(BaseFeaturesExtractor):
         return surface * gate
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        ee = self.ee(torch.cat([obs[k] for k in VECTOR_KEYS], dim=1))
+        vectors = [obs[k] for k in VECTOR_KEYS]
+        if self.spec.velocity_gain > 0:
+            vectors.append(self.spec.velocity_gain * (obs["ee_pos"] - obs["ee_pos_prev"]))
+        ee = self.ee(torch.cat(vectors, dim=1))
         return self.project(torch.cat([self.map_features(obs), ee], dim=1))
 
 

@@ -94,6 +94,13 @@ def git_revision() -> str:
     return rev + ("-dirty" if dirty else "")
 
 
+def peak_rss_gb() -> float:
+    """Peak resident memory of this process so far [GB] (Linux reports kB)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+
+
 def model_class(algo: str):
     """The SB3 algorithm class of ``algo``."""
     if algo == "tqc":
@@ -347,6 +354,7 @@ class Trainer:
             rng,
             cfg.reward_scale,
             BcppConfig(tool_depth=cfg.demo_tool_depth),
+            noise=cfg.demo_noise,
         )
         self.model.replay_buffer.reserve_demonstrations()
         t1 = time.perf_counter()
@@ -398,6 +406,8 @@ class Trainer:
             "validation_bcpp": self.reference,
             "demonstrations": self.demo_info,
             "torch_threads": torch.get_num_threads(),
+            "peak_rss_gb": round(peak_rss_gb(), 2),
+            "history": self.history,
         }
 
     def current_policy(self) -> LoadedPolicy:

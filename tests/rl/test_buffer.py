@@ -46,7 +46,9 @@ def test_reserved_demonstrations_survive_the_ring_wrapping(rng):
     for _ in range(3):
         demo = obs_batch(rng)
         demo["ee_pos"][:] = 0.5  # marks a demonstration row
-        buffer.add(demo, demo, np.ones((2, 3)), np.zeros(2), np.zeros(2), infos)
+        buffer.add_demonstration(
+            demo, demo, np.full((2, 3), 0.5), np.ones((2, 3)), np.zeros(2), np.zeros(2), infos
+        )
     buffer.reserve_demonstrations()
     assert buffer.demo_rows == 3
     for _ in range(25):
@@ -54,9 +56,10 @@ def test_reserved_demonstrations_survive_the_ring_wrapping(rng):
         obs["ee_pos"][:] = -0.5
         buffer.add(obs, obs, np.zeros((2, 3)), np.zeros(2), np.zeros(2), infos)
     np.testing.assert_array_equal(buffer.observations["ee_pos"][:3], 0.5)
+    np.testing.assert_array_equal(buffer.actions[:3], 0.5)  # executed, for the critic
     assert (buffer.observations["ee_pos"][3:] == -0.5).all()
     demo_obs, demo_actions = buffer.sample_demonstrations(16, rng)
-    np.testing.assert_array_equal(demo_actions, 1.0)
+    np.testing.assert_array_equal(demo_actions, 1.0)  # the demonstrator's labels, for cloning
     np.testing.assert_array_equal(demo_obs["ee_pos"], 0.5)
     samples = buffer.sample(8)
     assert samples.observations["height_diff"].dtype.is_floating_point

@@ -1,0 +1,92 @@
+"""The RL strategy in the harness, and ``sandshape evaluate --method bcpp,rand,rl``."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from test_policy_file import spec_of
+from typer.testing import CliRunner
+
+from sandshape.cli import app
+from sandshape.env.config import EnvConfig
+from sandshape.errors import ConfigError
+from sandshape.evaluate.harness import rollout
+from sandshape.rl import strategy as rl_strategy
+from sandshape.rl.errors import PolicyFileError
+from sandshape.rl.policy_file import build_actor, save_policy
+from sandshape.rl.strategy import DEFAULT_POLICY, RlConfig, RlStrategy
+from sandshape.rl.validation import validate
+
+
+@pytest.fixture()
+def policy_path(tmp_path):
+    torch.manual_seed(1)
+    spec = replace(spec_of(), env_config=EnvConfig())
+    return save_policy(tmp_path / "p.safetensors", build_actor(spec), spec, {"steps": 1})
+
+
+def test_policy_runs_the_full_horizon_and_repeats_exactly(policy_path, small_goals):
+    strategy = RlStrategy(RlConfig(path=str(policy_path)))
+    first = validate(strategy, small_goals, EnvConfig(), 6, seed=3)
+    again = validate(RlStrategy(RlConfig(path=str(policy_path))), small_goals, EnvConfig(), 6, 3)
+    assert first == again
+    assert strategy.horizon.tolist() == [40] * 6
+    assert strategy.config_class is RlConfig and strategy.name == "rl"
+
+
+def test_sampled_actions_come_from_the_episode_generators(policy_path, small_goals):
+    from sandshape.planners.base import EpisodeBatch
+
+    goals = small_goals.heights[:3]
+    masks = small_goals.masks()[:3]
+    start = np.tile([0.16, 0.16, 0.09], (3, 1))
+
+    def run(seed):
+        rngs = tuple(np.random.default_rng([seed, k]) for k in range(3))
+        batch = EpisodeBatch(goals, masks, start, EnvConfig(), rngs)
+        strategy = RlStrategy(RlConfig(path=str(policy_path), deterministic=False))
+        return rollout(strategy, batch).final
+
+    np.testing.assert_array_equal(run(0), run(0))
+    assert not np.array_equal(run(0), run(1))
+
+
+def test_a_policy_refuses_an_environment_it_was_not_trained_for(policy_path, small_goals):
+    strategy = RlStrategy(RlConfig(path=str(policy_path)))
+    with pytest.raises(ConfigError, match="max_delta"):
+        validate(strategy, small_goals, EnvConfig(max_delta=0.02), 2, seed=0)
+
+
+def test_missing_shipped_policy_is_one_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(rl_strategy, "DEFAULT_POLICY", tmp_path / "none.safetensors")
+    with pytest.raises(PolicyFileError, match="no trained policy is shipped"):
+        RlStrategy()
+
+
+@pytest.mark.skipif(not DEFAULT_POLICY.is_file(), reason="the shipped policy is not built yet")
+def test_evaluate_bcpp_rand_rl_end_to_end_on_the_shipped_policy(tmp_path, small_goals):
+    goals = small_goals.save(tmp_path / "goals.npz")
+    result = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--method",
+            "bcpp,rand,rl",
+            "--goals",
+            str(goals),
+            "--episodes",
+            "6",
+            "--json",
+            str(tmp_path / "r.json"),
+            "--no-progress",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "RL" in result.output and "BCPP" in result.output and "RAND" in result.output
+    import json
+
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["methods"] == ["bcpp", "rand", "rl"]
+    assert len(data["episodes"]["rl"]["height_diff_mm"]) == 6
+    assert all(s == 40 for s in data["episodes"]["rl"]["steps"])

@@ -1,0 +1,150 @@
+"""A short training run through every stage, resume, and Ctrl-C."""
+
+import json
+
+import numpy as np
+import pytest
+from rl_helpers import tiny_config
+from typer.testing import CliRunner
+
+from sandshape.cli import app
+from sandshape.errors import ConfigError
+from sandshape.rl.config import PRESETS, VARIANTS, TrainConfig, variant_config
+from sandshape.rl.policy_file import load_policy
+from sandshape.rl.train import Trainer
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory, small_goals_module):
+    out = tmp_path_factory.mktemp("run")
+    result = Trainer(tiny_config(), out, goals=small_goals_module, progress=False).run()
+    return out, result
+
+
+@pytest.fixture(scope="module")
+def small_goals_module():
+    from sandshape.goals import GoalSet, generate_goal_set
+
+    parts = [generate_goal_set(f, 3, seed=7, split="train") for f in ("rectangle", "l")]
+    return GoalSet.from_goals([g for part in parts for g in part])
+
+
+def test_short_run_goes_through_warm_start_validation_and_checkpoints(finished_run):
+    out, result = finished_run
+    assert result.steps == 160 and not result.interrupted
+    assert [h["steps"] for h in result.history] == [0, 80, 160]
+    # 5 critic warm-up steps, then 1 gradient step per VecEnv step of 4 envs; the last
+    # validation runs after the last collection, before its gradient step.
+    assert result.updates == 5 + 160 // 4
+    assert result.history[-1]["updates"] == result.updates - 1
+    assert set(result.reference) == {"height_diff_mm", "changed_pct", "execution_steps"}
+    for name in (
+        "best.safetensors",
+        "policy.safetensors",
+        "checkpoint.pt",
+        "replay.npz",
+        "config.json",
+        "history.json",
+        "learning_curve.png",
+    ):
+        assert (out / name).is_file(), name
+    assert (out / "learning_curve.png").stat().st_size > 10_000
+    assert any((out / "tensorboard").glob("events.out.tfevents.*"))
+    header = load_policy(out / "policy.safetensors").header
+    prov = header["provenance"]
+    assert prov["steps"] == 160 and prov["seed"] == 0 and prov["wall_time_s"] > 0
+    assert prov["demonstrations"]["episodes"] == 8
+    assert set(prov["validation"]) >= {"height_diff_mm", "changed_pct", "execution_steps"}
+    assert prov["git_revision"]
+
+
+def test_resume_continues_the_step_count(finished_run, small_goals_module, tmp_path):
+    out, first = finished_run
+    resumed = tmp_path / "resumed"
+    import shutil
+
+    shutil.copytree(out, resumed)
+    trainer = Trainer.resume(resumed, steps=240, goals=small_goals_module, progress=False)
+    result = trainer.run()
+    assert result.steps == 240
+    steps = [h["steps"] for h in result.history]
+    assert steps == [0, 80, 160, 240]
+    assert result.updates == first.updates + 80 // 4
+    assert result.wall_time_s > first.wall_time_s
+    assert trainer.model.replay_buffer.demo_rows == 2 * 40  # 8 episodes of 4 envs, 40 steps
+
+
+def test_interrupt_saves_a_resumable_checkpoint(small_goals_module, tmp_path, monkeypatch):
+    calls = {"n": 0}
+
+    def interrupt(self):
+        calls["n"] += 1
+        if calls["n"] == 10:
+            raise KeyboardInterrupt
+        return False
+
+    monkeypatch.setattr(Trainer, "out_of_time", interrupt)
+    result = Trainer(
+        tiny_config(demos=0, bc_steps=0, critic_warmup=0),
+        tmp_path,
+        goals=small_goals_module,
+        progress=False,
+    ).run()
+    assert result.interrupted and 0 < result.steps < 160
+    meta = json.loads((tmp_path / "checkpoint.json").read_text())
+    assert meta["num_timesteps"] == result.steps
+    assert (tmp_path / "policy.safetensors").is_file()
+
+
+def test_presets_and_variants_are_complete_configs():
+    paper = variant_config("paper")
+    assert paper.net_arch == (512, 256, 128) and paper.batch_size == 256
+    assert paper.buffer_size == 100_000 and paper.learning_starts == 10_000
+    assert paper.gradient_steps == 1 and paper.train_freq == 1 and paper.envs == 1
+    assert (paper.gamma, paper.tau, paper.learning_rate) == (0.99, 0.005, 3e-4)
+    assert paper.encoder == "gated" and paper.n_quantiles == 25
+    assert paper.top_quantiles_to_drop == 2 and paper.n_critics == 2
+    assert variant_config("fast").update_to_data == pytest.approx(2 / 32)
+    assert variant_config("fast", "NO-M").movement is False
+    assert variant_config("fast", "PROG").reward == "progressive"
+    assert variant_config("paper", "ABL-CNN").encoder == "cnn"
+    assert variant_config("fast", "ABL-CNN").encoder == "compact-cnn"
+    assert variant_config("fast", "TD3").algo == "td3"
+    assert set(VARIANTS) == {"DELTA", "PROG", "NO-M", "ABL-CNN", "SAC", "TD3"}
+    assert set(PRESETS) == {"paper", "fast"}
+    cfg = variant_config("fast", "SAC", steps=10)
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_bad_training_options_are_refused():
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        variant_config(algo="ppo")
+    with pytest.raises(ConfigError, match="unknown variant"):
+        variant_config(variant="BEST")
+    with pytest.raises(ConfigError, match="unknown preset"):
+        variant_config("gpu")
+    with pytest.raises(ConfigError, match="unknown reward"):
+        variant_config(reward="sparse")
+    with pytest.raises(ConfigError, match="steps must be >= 1"):
+        variant_config(steps=0)
+
+
+def test_cli_train_errors_are_one_line(tmp_path):
+    runner = CliRunner()
+    for args, message in [
+        (["--variant", "BEST"], "unknown variant"),
+        (["--algo", "ppo"], "unknown algorithm"),
+        (["--resume", str(tmp_path)], "no training run to resume"),
+        (["--import-sb3", str(tmp_path / "m.zip")], "--trust"),
+    ]:
+        result = runner.invoke(app, ["train", "--out", str(tmp_path / "o"), *args])
+        assert result.exit_code == 1, (args, result.output)
+        assert message in result.output and "Traceback" not in result.output
+        assert len(result.output.strip().splitlines()) == 1
+
+
+def test_quantised_replay_keeps_training_inputs_close(finished_run):
+    out, _ = finished_run
+    with np.load(out / "replay.npz", allow_pickle=False) as data:
+        assert data["obs.height_diff"].dtype == np.int8
+        assert data["obs.goal_mask"].dtype == np.uint8
