@@ -137,6 +137,14 @@ class TrainConfig:
         Behaviour-cloning gradient steps of the actor on the demonstrations before RL.
     bc_batch_size : int
         Transitions per behaviour-cloning step.
+    bc_learning_rate : float
+        Adam step size of behaviour cloning.
+    bc_eval_every : int
+        Behaviour-cloning steps between validations (0: only at the end).
+    bc_regularise : int
+        Cloning steps of the actor on the demonstrations per VecEnv step during RL (0: none):
+        without them off-policy updates pull a cloned actor away from the demonstrator
+        within a thousand updates, long before the critic is good enough to improve on it.
     demo_tool_depth : str
         B-CPP's tool depth rule for the demonstrations ("lowest" reaches every covered cell
         and leaves the smallest Height Diff of the three on the training goals).
@@ -179,8 +187,11 @@ class TrainConfig:
     demos: int = 0
     bc_steps: int = 0
     bc_batch_size: int = 512
+    bc_learning_rate: float = 1e-3
+    bc_eval_every: int = 2000
+    bc_regularise: int = 1
     demo_tool_depth: str = "lowest"
-    demo_noise: float = 0.3
+    demo_noise: float = 0.0
     critic_warmup: int = 0
     eval_every: int = 20_000
     eval_episodes: int = 100
@@ -206,7 +217,15 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("learning_starts", "gradient_steps", "demos", "bc_steps", "critic_warmup"):
+        for name in (
+            "learning_starts",
+            "gradient_steps",
+            "demos",
+            "bc_steps",
+            "critic_warmup",
+            "bc_regularise",
+            "bc_eval_every",
+        ):
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 < self.val_fraction < 1.0:

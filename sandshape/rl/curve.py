@@ -32,18 +32,35 @@ def plot_learning_curve(
 
     from sandshape.rl.policy_file import _atomic_write
 
-    steps = [h["steps"] / 1000 for h in history]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), constrained_layout=True)
+    minutes = [h["wall_time_s"] / 60 for h in history]
+    phases = [h.get("phase", "rl") for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
     for ax, (key, label) in zip(axes, LABELS.items(), strict=True):
-        ax.plot(steps, [h[key] for h in history], "o-", ms=3, label="policy (validation)")
+        values = [h[key] for h in history]
+        ax.plot(minutes, values, "-", color="0.6", lw=1)
+        for phase, colour, name in (("bc", "tab:orange", "cloning"), ("rl", "tab:blue", "RL")):
+            idx = [i for i, p in enumerate(phases) if p == phase]
+            if idx:
+                ax.plot(
+                    [minutes[i] for i in idx],
+                    [values[i] for i in idx],
+                    "o",
+                    ms=4,
+                    color=colour,
+                    label=f"policy, {name} (validation)",
+                )
         if reference:
             ax.axhline(reference[key], color="k", ls="--", lw=1, label="B-CPP")
-        ax.set_xlabel("environment steps [thousands]")
+        ax.set_xlabel("training wall time [min] (2 shared CPU cores)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     if history:
         last = history[-1]
-        axes[0].set_title(f"{last['wall_time_s'] / 60:.0f} min, {last.get('updates', 0)} updates")
+        axes[0].set_title(
+            f"{last['steps']} env steps, {last.get('updates', 0)} RL updates, "
+            f"{last.get('bc_step', 0)} cloning steps",
+            fontsize=9,
+        )
     axes[-1].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)

@@ -13,6 +13,7 @@ import json
 import signal
 import subprocess
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -158,36 +159,57 @@ def policy_spec(config: TrainConfig) -> PolicySpec:
 
 
 def behaviour_clone(
-    model, steps: int, batch_size: int, rng: np.random.Generator, log_std: float
+    model,
+    steps: int,
+    batch_size: int,
+    rng: np.random.Generator,
+    log_std: float,
+    lr: float,
+    every: int = 0,
+    on_progress: Callable[[int, float], None] | None = None,
 ) -> list[float]:
     """Fit the actor's deterministic action to the demonstrations (mean squared error).
 
     SAC/TQC actors also learn a state-independent target for their log-std, so that the
     first off-policy episodes explore around the cloned behaviour instead of drowning it.
+    ``on_progress(step, mean_loss)`` runs every ``every`` steps (validation, checkpoints).
     """
-    buffer: CompactReplayBuffer = model.replay_buffer
     actor = model.actor
     actor.set_training_mode(True)
-    optimizer = torch.optim.Adam(actor.parameters(), lr=model.learning_rate)
+    optimizer = torch.optim.Adam(actor.parameters(), lr=lr)
     losses = []
-    for _ in range(steps):
-        obs_np, actions_np = buffer.sample_demonstrations(batch_size, rng)
-        obs = {k: torch.as_tensor(v) for k, v in obs_np.items()}
-        target = torch.as_tensor(actions_np)
-        if model.__class__.__name__ == "TD3":
-            loss = torch.nn.functional.mse_loss(actor(obs), target)
-        else:
-            mean, log_std_out, _ = actor.get_action_dist_params(obs)
-            loss = torch.nn.functional.mse_loss(torch.tanh(mean), target)
-            loss = loss + 0.1 * ((log_std_out - log_std) ** 2).mean()
-        optimizer.zero_grad()
-        loss.backward()
-        optimizer.step()
-        losses.append(float(loss.detach()))
+    for step in range(1, steps + 1):
+        loss = cloning_step(model, optimizer, batch_size, rng, log_std)
+        losses.append(loss)
+        if on_progress is not None and every > 0 and step % every == 0 and step < steps:
+            actor.set_training_mode(False)
+            on_progress(step, float(np.mean(losses[-every:])))
+            actor.set_training_mode(True)
     actor.set_training_mode(False)
     if hasattr(model, "actor_target"):
         model.actor_target.load_state_dict(actor.state_dict())
     return losses
+
+
+def cloning_step(
+    model, optimizer, batch_size: int, rng: np.random.Generator, log_std: float
+) -> float:
+    """One gradient step of the actor towards the demonstrator's actions; returns the loss."""
+    buffer: CompactReplayBuffer = model.replay_buffer
+    obs_np, actions_np = buffer.sample_demonstrations(batch_size, rng)
+    obs = {k: torch.as_tensor(v) for k, v in obs_np.items()}
+    target = torch.as_tensor(actions_np)
+    actor = model.actor
+    if model.__class__.__name__ == "TD3":
+        loss = torch.nn.functional.mse_loss(actor(obs), target)
+    else:
+        mean, log_std_out, _ = actor.get_action_dist_params(obs)
+        loss = torch.nn.functional.mse_loss(torch.tanh(mean), target)
+        loss = loss + 0.1 * ((log_std_out - log_std) ** 2).mean()
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
 
 
 def warm_up_critic(model, steps: int, batch_size: int) -> None:
@@ -242,6 +264,7 @@ class _Monitor(BaseCallback):
     def _on_step(self) -> bool:
         t = self.trainer
         self.bar.update(self.model.num_timesteps - self.bar.n)
+        t.regularise()
         if self.model.num_timesteps >= self.next_eval:
             self.next_eval += t.config.eval_every
             entry = t.validate_and_save()
@@ -298,6 +321,7 @@ class Trainer:
         self.wall_before = 0.0
         self.started = time.perf_counter()
         self.demo_info: dict[str, Any] = {}
+        self._reg_rng = np.random.default_rng([config.seed, 0xBC])
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -340,7 +364,7 @@ class Trainer:
         )
         if cfg.demos:
             self._warm_start()
-        self.validate_and_save()
+        self.validate_and_save(phase="bc" if cfg.demos else "rl", bc_step=cfg.bc_steps)
 
     def _warm_start(self) -> None:
         cfg = self.config
@@ -357,6 +381,7 @@ class Trainer:
             noise=cfg.demo_noise,
         )
         self.model.replay_buffer.reserve_demonstrations()
+        self.save(buffer=True)  # the demonstrations, once; later saves during cloning skip them
         t1 = time.perf_counter()
         losses = behaviour_clone(
             self.model,
@@ -364,7 +389,13 @@ class Trainer:
             cfg.bc_batch_size,
             rng,
             float(np.log(max(cfg.action_noise, 1e-3))),
+            cfg.bc_learning_rate,
+            every=cfg.bc_eval_every,
+            on_progress=lambda step, loss: self.validate_and_save(
+                phase="bc", bc_step=step, bc_loss=loss, buffer=False
+            ),
         )
+        self.bc_steps_done = cfg.bc_steps
         t2 = time.perf_counter()
         warm_up_critic(self.model, cfg.critic_warmup, cfg.batch_size)
         t3 = time.perf_counter()
@@ -381,6 +412,28 @@ class Trainer:
         }
         for key, value in self.demo_info.items():
             self.model.logger.record(f"warm_start/{key}", value)
+
+    def regularise(self) -> None:
+        """Cloning steps between RL updates, so that fine-tuning stays near the demonstrator."""
+        cfg = self.config
+        if not (cfg.bc_regularise and self.model.replay_buffer.demo_rows):
+            return
+        if self._reg_optimizer is None:
+            self._reg_optimizer = torch.optim.Adam(
+                self.model.actor.parameters(), lr=cfg.learning_rate
+            )
+        self.model.actor.set_training_mode(True)
+        for _ in range(cfg.bc_regularise):
+            cloning_step(
+                self.model,
+                self._reg_optimizer,
+                cfg.batch_size,
+                self._reg_rng,
+                float(np.log(max(cfg.action_noise, 1e-3))),
+            )
+        self.model.actor.set_training_mode(False)
+
+    _reg_optimizer = None
 
     # -- bookkeeping -------------------------------------------------------------------------
     def wall_time(self) -> float:
@@ -413,7 +466,7 @@ class Trainer:
     def current_policy(self) -> LoadedPolicy:
         return LoadedPolicy(self.model.actor, policy_spec(self.config), {}, Path("training"))
 
-    def validate_and_save(self) -> dict[str, Any]:
+    def validate_and_save(self, phase: str = "rl", buffer: bool = True, **extra) -> dict[str, Any]:
         """Validate the current actor, keep the best policy, checkpoint, redraw the curve."""
         strategy = RlStrategy(RlConfig(), policy=self.current_policy())
         metrics = validate(
@@ -423,6 +476,8 @@ class Trainer:
             "steps": int(self.model.num_timesteps),
             "updates": int(self.model._n_updates),
             "wall_time_s": round(self.wall_time(), 1),
+            "phase": phase,
+            **extra,
             **metrics,
         }
         self.history.append(entry)
@@ -434,7 +489,7 @@ class Trainer:
         if metrics["height_diff_mm"] < self.best["height_diff_mm"]:
             self.best = entry
             save_policy(self.out / BEST_POLICY, self.model.actor, spec, self.provenance(metrics))
-        self.save(buffer=True)
+        self.save(buffer=buffer)
         return entry
 
     def save(self, buffer: bool = True) -> None:
@@ -479,18 +534,20 @@ class Trainer:
         previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         interrupted = False
         try:
-            self._setup()
-            remaining = self.config.steps - self.model.num_timesteps
-            if remaining > 0:
-                try:
+            try:
+                self._setup()
+                remaining = self.config.steps - self.model.num_timesteps
+                if remaining > 0 and not self.out_of_time():
                     self.model.learn(
                         remaining,
                         callback=_Monitor(self),
                         reset_num_timesteps=False,
                         tb_log_name="run",
                     )
-                except KeyboardInterrupt:
-                    interrupted = True
+            except KeyboardInterrupt:
+                interrupted = True
+                if not hasattr(self, "model"):
+                    raise
             if self.history and self.history[-1]["steps"] != self.model.num_timesteps:
                 self.validate_and_save()
             else:
