@@ -275,15 +275,20 @@ PRESETS: dict[str, dict[str, Any]] = {
         torch_threads=2,
         demos=0,
         bc_steps=0,
+        bc_regularise=0,
         critic_warmup=0,
     ),
     # CPU preset: compact encoder, 32 envs in one VecEnv, 1/16 update-to-data ratio, B-CPP
-    # demonstrations cloned first and kept in the replay buffer.
+    # demonstrations cloned first and kept in the replay buffer, then TD3 fine-tuning with
+    # four cloning steps per VecEnv step (TQC and SAC fine-tuning without them, or TQC with
+    # one, lost the cloned behaviour within 500 updates in our runs; TD3 with four improved it).
     "fast": dict(
+        algo="td3",
         encoder="compact",
         envs=32,
-        buffer_size=200_000,
+        buffer_size=400_000,
         batch_size=256,
+        learning_rate=1e-4,
         net_arch=(256, 256),
         learning_starts=0,
         train_freq=1,
@@ -292,9 +297,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         ent_coef="auto_0.01",
         action_noise=0.1,
         torch_threads=1,
-        demos=1500,
-        bc_steps=6000,
-        critic_warmup=2000,
+        demos=4000,
+        bc_steps=8000,
+        bc_eval_every=2000,
+        bc_regularise=4,
+        critic_warmup=1000,
+        eval_every=16_000,
     ),
 }
 """``--preset`` name -> option overrides of :class:`TrainConfig`."""
