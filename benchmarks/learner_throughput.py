@@ -95,19 +95,21 @@ def time_to_bcpp(history_path: Path | None) -> str:
     if not history or not reference:
         return "the history holds no validations"
     target = reference["height_diff_mm"]
+    best = min(history, key=lambda e: e["height_diff_mm"])
+    best_note = (
+        f"best {best['height_diff_mm']:.2f} mm after {best['wall_time_s'] / 60:.1f} min "
+        f"({best['steps']} env steps, {best['updates']} RL updates); run length "
+        f"{history[-1]['wall_time_s'] / 60:.1f} min"
+    )
     for entry in history:
         if entry["height_diff_mm"] <= target:
             return (
                 f"reached B-CPP's validation Height Diff {target:.2f} mm after "
-                f"{entry['wall_time_s'] / 60:.1f} min ({entry['steps']} steps, "
-                f"{entry['updates']} updates)"
+                f"{entry['wall_time_s'] / 60:.1f} min ({entry['steps']} env steps, "
+                f"{entry['updates']} RL updates, {entry.get('bc_step', 0)} cloning steps); "
+                + best_note
             )
-    best = min(history, key=lambda e: e["height_diff_mm"])
-    return (
-        f"did not reach B-CPP's validation Height Diff {target:.2f} mm; best "
-        f"{best['height_diff_mm']:.2f} mm after {best['wall_time_s'] / 60:.1f} min "
-        f"({best['steps']} steps), run length {history[-1]['wall_time_s'] / 60:.1f} min"
-    )
+    return f"did not reach B-CPP's validation Height Diff {target:.2f} mm; " + best_note
 
 
 def main() -> None:

@@ -43,7 +43,7 @@ def test_evaluate_bad_inputs_fail_with_one_line(tmp_path, small_goals):
     goals = str(small_goals.save(tmp_path / "goals.npz"))
     cases = [
         (["--method", "bcpp,nope"], "unknown method"),
-        (["--method", "rl"], "trained policy"),
+        (["--method", "bcpp,bcpp"], "method listed twice"),
         (["--episodes", "0"], "episodes must be >= 1"),
         (["--workers", "0"], "workers must be >= 1"),
     ]

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from sandshape.errors import ConfigError
 from sandshape.planners import BcppStrategy, RandomStrategy, Strategy
 
+
 def _rl() -> Strategy:
     from sandshape.rl.strategy import RlStrategy  # torch loads only when 'rl' is asked for
 

@@ -58,7 +58,7 @@ def plot_learning_curve(
         last = history[-1]
         axes[0].set_title(
             f"{last['steps']} env steps, {last.get('updates', 0)} RL updates, "
-            f"{last.get('bc_step', 0)} cloning steps",
+            f"{max(h.get('bc_step', 0) for h in history)} cloning steps first",
             fontsize=9,
         )
     axes[-1].legend(loc="best", fontsize=8)

@@ -46,8 +46,7 @@ def test_episodes_are_paired_across_methods(small_goals):
 def test_unknown_and_pending_methods_are_rejected():
     with pytest.raises(ConfigError, match="unknown method 'mpc'"):
         parse_methods("bcpp,mpc")
-    with pytest.raises(ConfigError, match="trained policy"):
-        parse_methods("rl")
+    assert parse_methods("bcpp,rand,rl") == ["bcpp", "rand", "rl"]  # rl ships a policy
     with pytest.raises(ConfigError, match="twice"):
         parse_methods("rand,rand")
     with pytest.raises(ConfigError):
