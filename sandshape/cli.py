@@ -51,6 +51,9 @@ app.command("execute")(execute)
 from sandshape.commands.perceive import perceive  # noqa: E402
 
 app.command("perceive")(perceive)
+from sandshape.commands.train import train  # noqa: E402
+
+app.command("train")(train)
 
 
 def run() -> None:

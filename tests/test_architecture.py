@@ -24,6 +24,9 @@ LAYERS = {
     "robot": 3,
     "planners": 4,
     "rl": 4,
+    # training validates with the evaluation harness: it sits above evaluate
+    "rl.train": 5.5,
+    "rl.validation": 5.5,
     "evaluate": 5,
     "commands": 6,
     "cli": 6,
@@ -48,8 +51,15 @@ def _imports(path: pathlib.Path, top_level_only: bool) -> set[str]:
 
 
 def _layer(module: str) -> float:
-    parts = module.split(".")
-    return LAYERS[parts[1]] if len(parts) > 1 else 0
+    """The layer of the longest entry of ``LAYERS`` that prefixes ``module``."""
+    parts = module.split(".")[1:]
+    for n in range(len(parts), 0, -1):
+        key = ".".join(parts[:n])
+        if key in LAYERS:
+            return LAYERS[key]
+    if parts:
+        raise KeyError(parts[0])
+    return 0
 
 
 def test_layers_only_import_downward():

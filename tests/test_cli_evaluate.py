@@ -44,6 +44,7 @@ def test_evaluate_bad_inputs_fail_with_one_line(tmp_path, small_goals):
     cases = [
         (["--method", "bcpp,nope"], "unknown method"),
         (["--method", "bcpp:depth=1"], "unknown option 'depth'"),
+        (["--method", "bcpp,bcpp"], "method 'bcpp' listed twice"),
         (["--episodes", "0"], "episodes must be >= 1"),
         (["--workers", "0"], "workers must be >= 1"),
     ]

@@ -46,6 +46,7 @@ def test_episodes_are_paired_across_methods(small_goals):
 def test_unknown_methods_and_bad_configs_are_rejected():
     with pytest.raises(ConfigError, match="unknown method 'dqn'"):
         parse_methods("bcpp,dqn")
+    assert [s.label for s in parse_methods("bcpp,rand,rl")] == ["bcpp", "rand", "rl"]
     with pytest.raises(ConfigError, match="twice"):
         parse_methods("rand,rand")
     with pytest.raises(ConfigError):
