@@ -1,0 +1,71 @@
+"""The learning curve: validation metrics against environment steps, B-CPP for reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+LABELS = {
+    "height_diff_mm": "Height Diff [mm]",
+    "changed_pct": "Changed [%]",
+    "execution_steps": "Execution [steps]",
+}
+
+
+def plot_learning_curve(
+    history: list[dict], reference: dict[str, float] | None, path: str | Path, title: str = ""
+) -> Path:
+    """Write a PNG of the validation metrics over training; returns its path.
+
+    Parameters
+    ----------
+    history : list of dict
+        Validations: ``steps``, ``wall_time_s`` and the three metrics.
+    reference : dict, optional
+        B-CPP's metrics on the same validation episodes (dashed lines).
+    path : str or pathlib.Path
+        Output PNG (written via a temporary file and renamed).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sandshape.rl.policy_file import _atomic_write
+
+    minutes = [h["wall_time_s"] / 60 for h in history]
+    phases = [h.get("phase", "rl") for h in history]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    for ax, (key, label) in zip(axes, LABELS.items(), strict=True):
+        values = [h[key] for h in history]
+        ax.plot(minutes, values, "-", color="0.6", lw=1)
+        for phase, colour, name in (("bc", "tab:orange", "cloning"), ("rl", "tab:blue", "RL")):
+            idx = [i for i, p in enumerate(phases) if p == phase]
+            if idx:
+                ax.plot(
+                    [minutes[i] for i in idx],
+                    [values[i] for i in idx],
+                    "o",
+                    ms=4,
+                    color=colour,
+                    label=f"policy, {name} (validation)",
+                )
+        if reference:
+            ax.axhline(reference[key], color="k", ls="--", lw=1, label="B-CPP")
+        ax.set_xlabel("training wall time [min] (2 shared CPU cores)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if history:
+        last = history[-1]
+        axes[0].set_title(
+            f"{last['steps']} env steps, {last.get('updates', 0)} RL updates, "
+            f"{last.get('bc_step', 0)} cloning steps",
+            fontsize=9,
+        )
+    axes[-1].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    out = _atomic_write(
+        Path(path).with_suffix(".png"), lambda tmp: fig.savefig(tmp, dpi=110, format="png")
+    )
+    plt.close(fig)
+    return out
