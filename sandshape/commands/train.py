@@ -34,7 +34,15 @@ def train(
     steps: int = typer.Option(None, "--steps", help="Environment transitions (all envs)."),
     envs: int = typer.Option(None, "--envs", help="Boxes in the batched VecEnv."),
     seed: int = typer.Option(None, "--seed", help="Seed of networks, episodes and the split."),
-    demos: int = typer.Option(None, "--demos", help="B-CPP demonstration episodes (0: none)."),
+    demos: int = typer.Option(None, "--demos", help="Demonstration episodes (0: none)."),
+    demonstrator: str = typer.Option(
+        None,
+        "--demonstrator",
+        help="Planner that demonstrates: bcpp, or mpc with options, e.g. mpc:preset=fast.",
+    ),
+    demo_noise: float = typer.Option(
+        None, "--demo-noise", help="Std of the noise on half the demonstrations' actions."
+    ),
     bc_steps: int = typer.Option(None, "--bc-steps", help="Behaviour-cloning gradient steps."),
     eval_every: int = typer.Option(None, "--eval-every", help="Transitions between validations."),
     minutes: float = typer.Option(
@@ -81,6 +89,8 @@ def train(
             envs=envs,
             seed=seed,
             demos=demos,
+            demonstrator=demonstrator,
+            demo_noise=demo_noise,
             bc_steps=bc_steps,
             eval_every=eval_every,
         )

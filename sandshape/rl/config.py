@@ -132,7 +132,11 @@ class TrainConfig:
     torch_threads : int
         Intra-op threads of torch.
     demos : int
-        Episodes of B-CPP demonstrations kept in a reserved part of the replay buffer.
+        Episodes of planner demonstrations kept in a reserved part of the replay buffer.
+    demonstrator : str
+        The planner that demonstrates, as a method spec: "bcpp" (with ``demo_tool_depth``) or
+        "mpc" with options, e.g. "mpc:preset=fast" (see
+        :func:`sandshape.rl.demos.make_demonstrator`).
     bc_steps : int
         Behaviour-cloning gradient steps of the actor on the demonstrations before RL.
     bc_batch_size : int
@@ -146,7 +150,7 @@ class TrainConfig:
         without them off-policy updates pull a cloned actor away from the demonstrator
         within a thousand updates, long before the critic is good enough to improve on it.
     demo_tool_depth : str
-        B-CPP's tool depth rule for the demonstrations ("lowest" reaches every covered cell
+        B-CPP's tool depth rule for plain "bcpp" demonstrations ("lowest" reaches every covered cell
         and leaves the smallest Height Diff of the three on the training goals).
     demo_noise : float
         Std of the noise on the executed actions of half of the demonstration episodes.
@@ -185,6 +189,7 @@ class TrainConfig:
     reward_scale: float = 0.01
     torch_threads: int = 1
     demos: int = 0
+    demonstrator: str = "bcpp"
     bc_steps: int = 0
     bc_batch_size: int = 512
     bc_learning_rate: float = 1e-3
@@ -213,6 +218,9 @@ class TrainConfig:
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
         encoder_spec(self.encoder)
+        from sandshape.rl.demos import make_demonstrator
+
+        make_demonstrator(self.demonstrator)  # an unknown planner or option fails here
         positive = ("steps", "envs", "buffer_size", "batch_size", "train_freq", "eval_every")
         for name in positive:
             if getattr(self, name) < 1:

@@ -379,6 +379,7 @@ class Trainer:
             cfg.reward_scale,
             BcppConfig(tool_depth=cfg.demo_tool_depth),
             noise=cfg.demo_noise,
+            demonstrator=cfg.demonstrator,
         )
         self.model.replay_buffer.reserve_demonstrations()
         self.save(buffer=True)  # the demonstrations, once; later saves during cloning skip them
@@ -400,6 +401,7 @@ class Trainer:
         warm_up_critic(self.model, cfg.critic_warmup, cfg.batch_size)
         t3 = time.perf_counter()
         self.demo_info = {
+            "demonstrator": cfg.demonstrator,
             "episodes": stats.episodes,
             "transitions": stats.transitions,
             "mean_return_scaled": stats.mean_return,
