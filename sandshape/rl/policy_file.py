@@ -56,7 +56,10 @@ class PolicySpec:
                 "keys": sorted(observation_space(self.env_config).spaces),
                 "grid": [rows, cols],
                 "height_diff_scale_mm": self.env_config.height_diff_scale_mm,
-                "height_source": self.env_config.height_source.value,
+                # a registered source name (older configs held an enum of it)
+                "height_source": str(
+                    getattr(self.env_config.height_source, "value", self.env_config.height_source)
+                ),
             },
             "env_config": env_config_to_dict(self.env_config),
         }
