@@ -10,8 +10,8 @@ import numpy as np
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import ShapingCore
 from sandshape.env.episodes import placed_goal, sample_episode
-from sandshape.goals import GoalSet, goal_mask
 from sandshape.errors import ConfigError
+from sandshape.goals import GoalSet, goal_mask
 from sandshape.options import config_from_options
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.bcpp import BcppConfig, BcppStrategy
