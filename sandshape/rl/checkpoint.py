@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from sandshape.atomic import atomic_write, write_text_atomic
 from sandshape.rl.errors import PolicyFileError
-from sandshape.rl.policy_file import _atomic_write
 
 STATE_FILE = "checkpoint.pt"
 BUFFER_FILE = "replay.npz"
@@ -38,7 +38,8 @@ def save_checkpoint(model, out: Path, meta: dict[str, Any], buffer: bool = True)
     }
     if getattr(model, "log_ent_coef", None) is not None:
         state["log_ent_coef"] = model.log_ent_coef.detach().clone()
-    _atomic_write(out / STATE_FILE, lambda tmp: torch.save(state, tmp))
+    with atomic_write(out / STATE_FILE) as handle:
+        torch.save(state, handle)
     if buffer:
         rb = model.replay_buffer
         rows = rb.buffer_size if rb.full else rb.pos  # only the rows written so far
@@ -48,14 +49,10 @@ def save_checkpoint(model, out: Path, meta: dict[str, Any], buffer: bool = True)
         arrays |= {"dones": rb.dones[:rows], "timeouts": rb.timeouts[:rows]}
         arrays |= {"labels": rb.labels[: rb.demo_rows]}
         arrays["counters"] = np.array([rb.pos, int(rb.full), rb.demo_rows], dtype=np.int64)
-
-        def write(tmp: str) -> None:
-            with open(tmp, "wb") as handle:
-                np.savez(handle, **arrays)
-
-        _atomic_write(out / BUFFER_FILE, write)
+        with atomic_write(out / BUFFER_FILE) as handle:
+            np.savez(handle, **arrays)
     meta = {**meta, "num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates)}
-    _atomic_write(out / META_FILE, lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=1)))
+    write_text_atomic(out / META_FILE, json.dumps(meta, indent=1))
 
 
 def read_meta(out: Path) -> dict[str, Any]:

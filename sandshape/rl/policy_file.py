@@ -11,8 +11,6 @@ tensors in; nothing is unpickled. SB3's own ``.zip`` files unpickle Python objec
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,6 +20,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from sandshape.atomic import write_bytes_atomic
 from sandshape.env.config import EnvConfig
 from sandshape.env.observations import action_space, observation_space
 from sandshape.errors import ConfigError
@@ -100,21 +99,6 @@ def build_actor(spec: PolicySpec) -> nn.Module:
     return policy.actor.eval()
 
 
-def _atomic_write(path: Path, write) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; these files are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def save_policy(
     path: str | Path, actor: nn.Module, spec: PolicySpec, provenance: dict[str, Any]
 ) -> Path:
@@ -125,12 +109,12 @@ def save_policy(
     pathlib.Path
         The written file.
     """
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in actor.state_dict().items()}
     header = {"format": FORMAT, "version": VERSION, **spec.to_dict(), "provenance": provenance}
     metadata = {META_KEY: json.dumps(header, sort_keys=True)}
-    return _atomic_write(Path(path), lambda tmp: save_file(tensors, tmp, metadata=metadata))
+    return write_bytes_atomic(path, save(tensors, metadata=metadata))
 
 
 @dataclass

@@ -25,6 +25,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from sandshape.atomic import write_text_atomic
 from sandshape.env import SandShapingVecEnv
 from sandshape.env.sand_env import load_default_goals
 from sandshape.errors import ConfigError
@@ -36,7 +37,7 @@ from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
 from sandshape.rl.demos import collect_demonstrations
 from sandshape.rl.encoders import policy_kwargs
-from sandshape.rl.policy_file import LoadedPolicy, PolicySpec, _atomic_write, save_policy
+from sandshape.rl.policy_file import LoadedPolicy, PolicySpec, save_policy
 from sandshape.rl.strategy import RlConfig, RlStrategy
 from sandshape.rl.validation import split_goals, validate
 
@@ -355,10 +356,7 @@ class Trainer:
             self.wall_before = float(meta.get("wall_time_s", 0.0))
             self.demo_info = meta.get("demonstrations", {})
             return
-        _atomic_write(
-            self.out / CONFIG_FILE,
-            lambda tmp: Path(tmp).write_text(json.dumps(cfg.to_dict(), indent=1)),
-        )
+        write_text_atomic(self.out / CONFIG_FILE, json.dumps(cfg.to_dict(), indent=1))
         self.reference = validate(
             BcppStrategy(), self.val_goals, self.env_config, cfg.eval_episodes, cfg.seed
         )
@@ -515,11 +513,9 @@ class Trainer:
             policy_spec(self.config),
             self.provenance(metrics),
         )
-        _atomic_write(
+        write_text_atomic(
             self.out / HISTORY_FILE,
-            lambda tmp: Path(tmp).write_text(
-                json.dumps({"history": self.history, "bcpp": self.reference}, indent=1)
-            ),
+            json.dumps({"history": self.history, "bcpp": self.reference}, indent=1),
         )
         if self.history:
             plot_learning_curve(
