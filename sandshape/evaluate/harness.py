@@ -273,10 +273,16 @@ def episode_batch(
     episodes: np.ndarray,
     seed: int,
     env_config: EnvConfig,
+    specs: Sequence | None = None,
 ) -> EpisodeBatch:
-    """The paired episodes ``episodes`` of an evaluation with ``seed``, as ``method`` gets them."""
+    """The paired episodes ``episodes`` of an evaluation with ``seed``, as ``method`` gets them.
+
+    ``specs`` are their draws from :func:`~sandshape.env.episodes.paired_episode`, when the
+    caller has them already.
+    """
     spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
-    specs = [paired_episode(seed, int(k), len(goals), env_config) for k in episodes]
+    if specs is None:
+        specs = [paired_episode(seed, int(k), len(goals), env_config) for k in episodes]
     placed = np.stack([placed_goal(goals, s, env_config) for s in specs])
     key = method_rng_key(spec.label)
     rngs = tuple(np.random.default_rng([seed, int(k), key]) for k in episodes)
@@ -300,7 +306,7 @@ def run_episodes(
     start_time = time.perf_counter()
     spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
     specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
-    batch = episode_batch(spec, goals, episodes, config.seed, env_config)
+    batch = episode_batch(spec, goals, episodes, config.seed, env_config, specs)
     placed = batch.goals
     if config.mismatch is None:
         result = rollout(make_strategy(spec), batch, sensor_rngs(config.seed, episodes))
