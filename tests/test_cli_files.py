@@ -241,10 +241,25 @@ def test_goals_check_exit_codes(tmp_path, goal_npy):
     assert runner.invoke(app, ["goals", "check", str(steep)]).exit_code == 3
 
 
-@pytest.mark.parametrize("delay_s", [8.0, 3.0])
-def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s):
+@pytest.fixture
+def cpu_hog():
+    """Both cores kept busy by another process, as on a loaded CI machine."""
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        for _ in range(os.cpu_count() or 2)
+    ]
+    yield
+    for hog in hogs:
+        hog.kill()
+        hog.wait()
+
+
+@pytest.mark.parametrize("delay_s", [8.0, 3.0, 1.5])
+def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s, cpu_hog):
     """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation, or while the
-    workers are still starting (a signal then must not be lost: the evaluation would run on)."""
+    workers are still starting (a signal then must not be lost: the evaluation would run on,
+    nor reach the parent before it has recorded a worker: that worker would outlive it), with
+    another process keeping the cores busy."""
     command = [
         sys.executable, "-m", "sandshape", "evaluate",
         "--episodes", "200000", "--max-episodes", "200000", "--workers", "2", "--no-progress",
@@ -252,7 +267,14 @@ def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, del
     ]  # fmt: skip
     env = dict(os.environ, PYTHONPATH=str(REPO))
     process = subprocess.Popen(
-        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, start_new_session=True
+        command,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+        start_new_session=True,
+        # As a terminal's foreground job has it: a suite run as a background job of a script
+        # (CI) inherits SIGINT ignored, and the command would rightly go on ignoring it.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     time.sleep(delay_s)
     assert process.poll() is None, process.communicate()

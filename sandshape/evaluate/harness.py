@@ -11,6 +11,7 @@ import zlib
 from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import wait as futures_wait
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 
@@ -327,7 +328,15 @@ def run_episodes(
     return MethodResult(spec.label, values, snapshots, elapsed)
 
 
-def _init_worker() -> None:
+#: What every job of a worker process shares (goals, configs), set once by :func:`_init_worker`
+#: so that a job sent through the pool's pipe is only a method and its episode indices.
+_WORKER_ARGS: tuple = ()
+
+#: Seconds between the parent's checks for Ctrl-C while it waits on the workers.
+_POLL_S = 0.1
+
+
+def _init_worker(goals: GoalSet, config: EvalConfig, env_config: EnvConfig) -> None:
     # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
     # workers), so the user sees one line and no traceback per worker.
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # discards one pending from start-up, too
@@ -336,34 +345,79 @@ def _init_worker() -> None:
     import numba
 
     numba.set_num_threads(1)
+    global _WORKER_ARGS
+    _WORKER_ARGS = (goals, config, env_config)
+
+
+def _run_worker_job(spec: MethodSpec, episodes: np.ndarray) -> MethodResult:
+    goals, config, env_config = _WORKER_ARGS
+    return run_episodes(spec, goals, episodes, config, env_config)
 
 
 @contextlib.contextmanager
 def _sigint_deferred():
-    """Hold Ctrl-C back while worker processes start: blocked, not lost.
+    """Hold Ctrl-C back while worker processes start: deferred, not lost.
 
-    The workers inherit the blocked signal mask through fork and exec, so a Ctrl-C cannot
-    interrupt them mid-import (each would print a traceback); they ignore SIGINT before they
-    unblock it (:func:`_init_worker`). The parent receives the pending signal as soon as the
-    block lifts, so a Ctrl-C during start-up still stops the evaluation.
+    Two things are needed, because a signal sent to the process group goes to any one thread
+    that does not block it:
+
+    - SIGINT is blocked in the main thread, and the workers inherit that mask through fork and
+      exec, so a Ctrl-C cannot interrupt them mid-import (each would print a traceback); they
+      ignore SIGINT before they unblock it (:func:`_init_worker`).
+    - The Python handler is replaced by one that only records the signal: with the main thread
+      blocking it, the kernel hands a Ctrl-C to another thread (tqdm's monitor, say), and the
+      main thread would then run the handler in the middle of starting a worker, before the
+      pool has recorded that worker, which would outlive the evaluation.
+
+    When the block lifts, a recorded or pending Ctrl-C raises ``KeyboardInterrupt`` with every
+    worker registered, so the caller's clean-up stops them all. A SIGINT that the process was
+    told to ignore (a background job of a script) stays ignored.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    received: list[int] = []
+    previous_handler = signal.getsignal(signal.SIGINT)
+    deferring = callable(previous_handler)
+    if deferring:
+        signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    previous_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        if deferring:
+            signal.signal(signal.SIGINT, previous_handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous_mask)  # a pending one arrives here
+    if received:
+        raise KeyboardInterrupt
+
+
+def _result_when_done(future):
+    """``future.result()``, waiting in short timed slices.
+
+    An untimed wait can sleep through Ctrl-C: the kernel may hand the signal to another thread
+    (tqdm's monitor, the pool's feeder), and then nothing wakes the main thread, whose Python
+    handler only runs when it gets back to bytecode. A timed wait returns every ``_POLL_S``.
+    """
+    while True:
+        done, _ = futures_wait([future], timeout=_POLL_S)
+        if done:
+            return future.result()
 
 
 def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None:
     """Run jobs on ``workers`` processes, at most two per worker in flight, results in order.
 
-    A bounded window keeps memory flat however many episodes there are (every submitted job
-    holds a pickled copy of its arguments). On Ctrl-C the workers are killed at once.
+    The goals and configs travel once, to each worker at its start; a job is a method and its
+    episode indices, so the pool's pipe never fills and a bounded window keeps memory flat
+    however many episodes there are. On Ctrl-C the workers are killed at once.
     """
-    pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker)
+    pool = ProcessPoolExecutor(
+        workers,
+        mp_context=get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(goals, config, env_config),
+    )
     pending: deque = deque()
     todo = iter(jobs)
 
@@ -373,8 +427,7 @@ def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None
             if job is None:
                 return
             spec, part = job
-            future = pool.submit(run_episodes, spec, goals, part, config, env_config)
-            pending.append((spec.label, len(part), future))
+            pending.append((spec.label, len(part), pool.submit(_run_worker_job, spec, part)))
 
     try:
         # The first submissions start the workers (see _sigint_deferred).
@@ -385,7 +438,7 @@ def _run_in_pool(jobs, workers: int, goals, config, env_config, collect) -> None
             if not pending:
                 break
             name, size, future = pending.popleft()
-            collect(name, size, future.result())
+            collect(name, size, _result_when_done(future))
     except BaseException:
         for process in list(getattr(pool, "_processes", {}).values()):
             process.kill()
