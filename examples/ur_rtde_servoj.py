@@ -12,8 +12,9 @@ files of ``sandshape plan GOAL --trajectory traj.csv`` map onto its interface:
 - ``traj.json`` records the robot placement the plan assumed (``robot.base_position``,
   ``robot.base_yaw``: the DH base frame in the sand box's frame, box corner on its floor) and
   the tool (15 cm, pointing down). The real box must stand where the JSON says, or the plan must
-  be made for the real placement (``RobotConfig``). UR's controller shows poses in its "base"
-  frame, the DH frame turned by pi about z; joint angles need no change.
+  be made for the real placement (``RobotConfig``). UR's controller shows poses in its Base
+  frame, which is the DH frame 0 (ROS ``base_link`` is the one turned by pi); joint angles need
+  no change.
 - Every sample is within the limits in ``traj.json`` (checked again on reading). Run
   ``sandshape execute traj.csv --dry-run`` first: it replays the file in simulation.
 

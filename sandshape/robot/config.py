@@ -7,8 +7,9 @@ the UR5e, z up along joint 1) sits at ``RobotConfig.base_position`` in the box f
 the box's ``y = 0`` edge and centred in x, so the whole box and the space 16 cm above its floor
 are reached with the tool vertical (checked when an arm is built).
 
-Note for a real UR5e: UR's controller reports poses in its "base" frame, which is the DH frame 0
-turned by pi about z; joint angles are the same.
+Note for a real UR5e: UR's controller (pendant, ur_rtde) reports poses in its Base frame, which
+*is* the DH frame 0; it is ROS's ``base_link`` that is turned by pi about z. Joint angles are the
+same in all of them (:mod:`sandshape.robot.frames` converts points).
 """
 
 from __future__ import annotations

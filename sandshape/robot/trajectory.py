@@ -37,6 +37,8 @@ LIMIT_TOL = 1e-9
 """Relative slack when checking samples against the limits (float rounding)."""
 FILE_LIMIT_TOL = 1e-6
 """Relative slack for samples read back from a CSV (12 significant digits)."""
+Q_ROUNDING = 4e-11
+"""Absolute rounding [rad] of ``q`` written with 12 significant digits (|q| < 2 pi), twice."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,17 @@ class JointTrajectory:
             "acceleration": (np.abs(self.acceleration), lim.acceleration),
             "jerk": (jerk, lim.jerk),
         }
+        if len(self.position) > 1:
+            # what servoJ receives are the q samples: their steps and second differences are
+            # bounded by the speed and acceleration limits whatever the qd/qdd columns say
+            step = np.abs(np.diff(self.position, axis=0)) / self.sample_period
+            checks["q step (speed)"] = (step, lim.velocity)
+            second = np.abs(np.diff(self.position, 2, axis=0)) / self.sample_period**2
+            # CSV rounding of q (12 digits of ~1 rad) over dt^2 adds up to ~1e-6 rad/s^2
+            checks["q second difference (acceleration)"] = (
+                second,
+                np.asarray(lim.acceleration) + Q_ROUNDING / self.sample_period**2,
+            )
         return [
             f"{name} of joint {int(np.argmax((values / limit).max(axis=0))) + 1}"
             for name, (values, limit) in checks.items()
@@ -255,8 +268,11 @@ def write_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
 def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> JointTrajectory:
     """Read a trajectory written by :func:`write_trajectory` (CSV plus its JSON).
 
-    Raises ``TrajectoryFileError`` for a missing, malformed or inconsistent file, or samples
-    beyond the limits recorded in the JSON.
+    Raises ``TrajectoryFileError`` for a missing, malformed or inconsistent file, a JSON whose
+    limits differ from the UR5e model's, or samples beyond the model's limits: position,
+    velocity, acceleration and jerk columns, and the steps of ``q`` between samples (the set
+    points servoJ receives) over the speed limit and their second differences over the
+    acceleration limit.
     """
     path = Path(path)
     json_path = Path(json_path) if json_path else path.with_suffix(".json")
@@ -293,9 +309,19 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
         robot,
         period,
     )
+    # the file's limits are a record, never what the samples are checked against: a real
+    # UR5e's limits are the model's (an edited JSON must not raise them)
+    model_limits = RobotConfig().limits
+    if robot.limits != model_limits:
+        raise TrajectoryFileError(
+            f"{json_path}: its joint limits differ from the UR5e model's; sandshape checks "
+            "trajectories against the model's limits only (re-plan instead of editing them)"
+        )
+    if not np.allclose(table[0, 1:7], joints[0], rtol=0, atol=1e-6):
+        raise TrajectoryFileError(f"{path}: the first sample is not the first joint waypoint")
     broken = traj.limit_violations(FILE_LIMIT_TOL)
     if broken:
-        raise TrajectoryFileError(f"{path}: samples exceed the {', '.join(broken)} limit")
+        raise TrajectoryFileError(f"{path}: samples exceed the UR5e's {', '.join(broken)} limit")
     return traj
 
 

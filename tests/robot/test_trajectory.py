@@ -155,3 +155,52 @@ def test_execute_dry_run_reports_tracking_and_metrics(goal, tmp_path):
     assert refused.exit_code == 1 and "--dry-run" in refused.output
     missing = runner.invoke(app, ["execute", str(tmp_path / "none.csv"), "--dry-run"])
     assert missing.exit_code == 1 and "Traceback" not in missing.output
+
+
+def _edited_copy(tmp_path, name, edit_rows=None, edit_meta=None):
+    """``name``.csv/.json: the written ``traj`` files with ``edit_rows(table)`` applied to the
+    CSV samples and ``edit_meta(meta)`` to the JSON."""
+    table = np.loadtxt(tmp_path / "traj.csv", delimiter=",", skiprows=1)
+    meta = json.loads((tmp_path / "traj.json").read_text())
+    if edit_rows:
+        edit_rows(table)
+    if edit_meta:
+        edit_meta(meta)
+    path = tmp_path / f"{name}.csv"
+    header = (tmp_path / "traj.csv").read_text().split("\n", 1)[0]
+    np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.12g")
+    meta["csv"] = path.name
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    return path
+
+
+def test_q_steps_and_the_files_own_limits_cannot_pass(traj, tmp_path):
+    write_trajectory(traj, tmp_path / "traj.csv")
+    middle = len(traj.time) // 2
+
+    def step_q2(table):
+        table[middle, 2] += 0.5  # q2 jumps 0.5 rad for one sample; qd/qdd columns untouched
+
+    def turn_q1(table):
+        table[middle:, 1] += 2 * np.pi  # q1 + 2 pi from the middle on: the base turns once
+
+    def raise_limits(meta):
+        for name in ("velocity", "acceleration", "jerk"):
+            meta["robot"]["limits"][name] = [v * 100 for v in meta["robot"]["limits"][name]]
+            meta["limits"][name] = meta["robot"]["limits"][name]
+
+    with pytest.raises(TrajectoryFileError, match="q step"):
+        read_trajectory(_edited_copy(tmp_path, "step", step_q2))
+    with pytest.raises(TrajectoryFileError, match="q step"):
+        read_trajectory(_edited_copy(tmp_path, "turn", turn_q1))
+    with pytest.raises(TrajectoryFileError, match="limits differ"):
+        read_trajectory(_edited_copy(tmp_path, "raised", None, raise_limits))
+
+    # one step of twice the speed limit, the qd column kept legal: caught by the steps
+    def fast_steps(table):
+        table[middle + 1 :, 1] += traj.robot.limits.velocity[0] * traj.sample_period * 2
+
+    with pytest.raises(TrajectoryFileError, match="q step"):
+        read_trajectory(_edited_copy(tmp_path, "fast", fast_steps))
+    # the unedited file still reads
+    assert read_trajectory(_edited_copy(tmp_path, "same")).position.shape == traj.position.shape
