@@ -8,7 +8,12 @@ from pathlib import Path
 import typer
 
 from sandshape.commands import user_errors
-from sandshape.errors import ConfigError
+from sandshape.errors import ConfigError, SandshapeError
+from sandshape.robot.config import DryRunThresholds
+
+
+class DryRunFailed(SandshapeError):
+    """A dry run broke a stated threshold: the trajectory must not go to the arm."""
 
 
 @user_errors
@@ -26,8 +31,36 @@ def execute(
     plot: Path = typer.Option(
         None, "--plot", help="PNG of the sand after the replay (and the goal and difference)."
     ),
+    extrinsics: Path = typer.Option(
+        None,
+        "--extrinsics",
+        help="Camera pose in the box frame (JSON, or a calibration file): where the camera "
+        "housing stands; default the default camera.",
+    ),
+    max_tracking_mm: float = typer.Option(
+        DryRunThresholds.max_tracking_mm,
+        "--max-tracking-mm",
+        help="Fail above this tool tracking error [mm].",
+    ),
+    max_torque_pct: float = typer.Option(
+        DryRunThresholds.max_torque_pct,
+        "--max-torque-pct",
+        help="Fail above this peak joint torque [% of the joint's limit].",
+    ),
+    min_wall_clearance_mm: float = typer.Option(
+        DryRunThresholds.min_wall_clearance_mm,
+        "--min-wall-clearance-mm",
+        help="Fail when links or tool come closer to the box walls [mm].",
+    ),
+    min_camera_clearance_mm: float = typer.Option(
+        DryRunThresholds.min_camera_clearance_mm,
+        "--min-camera-clearance-mm",
+        help="Fail when links or tool come closer to the camera housing [mm].",
+    ),
 ) -> None:
-    """Replay TRAJECTORY on the simulated UR5e: tracking error, waypoints and sand metrics."""
+    """Replay TRAJECTORY on the simulated UR5e: tracking error, torque, clearance to the walls
+    and the camera, waypoints and sand metrics. Exits 1 (one error line, after the report)
+    when a threshold is broken."""
     if not dry_run:
         raise ConfigError(
             "only --dry-run is supported: sandshape does not drive a real arm (see "
@@ -36,10 +69,13 @@ def execute(
     from rich.console import Console
     from rich.table import Table
 
-    from sandshape.robot.replay import replay
+    from sandshape.robot.replay import dry_run_failures, replay
     from sandshape.robot.trajectory import read_trajectory
     from sandshape.sim.config import SandConfig
 
+    thresholds = DryRunThresholds(
+        max_tracking_mm, max_torque_pct, min_wall_clearance_mm, min_camera_clearance_mm
+    )
     traj = read_trajectory(trajectory, meta)
     target = None
     sand = SandConfig()
@@ -48,7 +84,15 @@ def execute(
 
         target = load_goal(goal, index=index)
         sand = SandConfig(grid_shape=target.heights.shape, cell_size=target.cell_size, h0=target.h0)
-    result = replay(traj, sand)
+    camera = None
+    if extrinsics is not None:
+        from sandshape.perception.camera import Camera
+        from sandshape.perception.io import read_pose
+
+        default = Camera.default(sand)
+        camera = Camera(default.intrinsics, read_pose(extrinsics), default.near, default.far)
+    result = replay(traj, sand, camera=camera)
+    failures = dry_run_failures(result, thresholds)
     tick = 1.0 / traj.robot.control_rate
     report = {
         "trajectory": str(trajectory),
@@ -60,6 +104,11 @@ def execute(
         "waypoint_error_max_mm": float(result.waypoint_error.max() * 1000),
         "torque_saturated": result.torque_saturated,
         "joint_limit": result.joint_limit,
+        "peak_torque_pct": (result.peak_torque * 100).tolist(),
+        "wall_clearance_mm": result.clearance["walls"] * 1000,
+        "camera_clearance_mm": result.clearance["camera"] * 1000,
+        "thresholds": {name: getattr(thresholds, name) for name in thresholds.__dataclass_fields__},
+        "failed": failures,
     }
     if target is not None:
         from sandshape.evaluate import metrics
@@ -84,6 +133,16 @@ def execute(
         ),
         ("worst miss of a waypoint", f"{report['waypoint_error_max_mm']:.3f} mm"),
         ("torque saturated / joint limit", f"{result.torque_saturated} / {result.joint_limit}"),
+        (
+            "peak torque (limit)",
+            f"{result.peak_torque.max() * 100:.0f} % ({thresholds.max_torque_pct:g} %)",
+        ),
+        (
+            "clearance to walls / camera",
+            f"{report['wall_clearance_mm']:.1f} / {report['camera_clearance_mm']:.1f} mm "
+            f"(>= {thresholds.min_wall_clearance_mm:g} / "
+            f"{thresholds.min_camera_clearance_mm:g} mm)",
+        ),
     ]
     if target is not None:
         rows += [
@@ -107,3 +166,12 @@ def execute(
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(report, indent=1) + "\n")
         Console().print(f"report written to {out}")
+    if failures:
+        raise DryRunFailed(f"dry run failed, do not run this on the arm: {'; '.join(failures)}")
+    Console().print(
+        f"dry run passed: tracking <= {thresholds.max_tracking_mm:g} mm, torque <= "
+        f"{thresholds.max_torque_pct:g} %, clearance to walls >= "
+        f"{thresholds.min_wall_clearance_mm:g} mm and to the camera >= "
+        f"{thresholds.min_camera_clearance_mm:g} mm",
+        markup=False,
+    )

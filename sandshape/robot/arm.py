@@ -42,12 +42,14 @@ class ArmBatch:
         The box (drawn tray only).
     n_arms : int
         Number of arms B.
+    camera : sandshape.perception.camera.Camera, optional
+        The depth camera in the model (pose and housing); default the default camera.
     """
 
-    def __init__(self, robot: RobotConfig, sand: SandConfig, n_arms: int) -> None:
+    def __init__(self, robot: RobotConfig, sand: SandConfig, n_arms: int, camera=None) -> None:
         self.robot = robot
         self.n = int(n_arms)
-        self.model = build_mujoco(robot, sand, self.n)
+        self.model = build_mujoco(robot, sand, self.n, camera=camera)
         self.data = mujoco.MjData(self.model)
         self.kinematics = UR5eKinematics(robot)
         d, n = self.data, self.n
@@ -66,6 +68,7 @@ class ArmBatch:
         self._upper = np.asarray(robot.limits.position)
         self.saturated = np.zeros(n, dtype=bool)
         self.at_limit = np.zeros(n, dtype=bool)
+        self.peak_torque = np.zeros((n, 6))  # largest |commanded torque| / limit per joint
         # the six link capsules of every arm (the MJCF gives each link body one capsule)
         capsule = self.model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE
         self._links = np.array(
@@ -135,7 +138,9 @@ class ArmBatch:
         return self._solved.reshape(6, self.n, 6).transpose(1, 2, 0)
 
     def _apply(self, torque: np.ndarray) -> None:
-        self.saturated |= (np.abs(torque) > self._torque_limit).any(axis=1)
+        ratio = np.abs(torque) / self._torque_limit
+        np.maximum(self.peak_torque, ratio, out=self.peak_torque)
+        self.saturated |= (ratio > 1.0).any(axis=1)
         self.ctrl[:] = torque
         mujoco.mj_step2(self.model, self.data)
         self.at_limit |= (np.abs(self.qpos) > self._upper - LIMIT_MARGIN).any(axis=1)
@@ -175,3 +180,4 @@ class ArmBatch:
         """Reset the saturation and joint-limit flags."""
         self.saturated[:] = False
         self.at_limit[:] = False
+        self.peak_torque[:] = 0.0

@@ -200,3 +200,26 @@ class RobotConfig:
 
 class TrajectoryFileError(SandshapeError, ValueError):
     """A trajectory CSV or its JSON is missing, malformed, or breaks the robot's limits."""
+
+
+@dataclass(frozen=True)
+class DryRunThresholds:
+    """What a dry run must show before a trajectory goes to a real arm.
+
+    Parameters
+    ----------
+    max_tracking_mm : float
+        Largest distance between the simulated tool and the planned tool path [mm].
+    max_torque_pct : float
+        Largest commanded torque of any joint, in percent of its limit: headroom for the
+        real arm's friction and payload, which the model lacks.
+    min_wall_clearance_mm : float
+        Smallest distance from the links and tool to the tray's walls [mm].
+    min_camera_clearance_mm : float
+        Smallest distance from the links and tool to the camera's housing [mm].
+    """
+
+    max_tracking_mm: float = 2.0
+    max_torque_pct: float = 80.0
+    min_wall_clearance_mm: float = 2.0
+    min_camera_clearance_mm: float = 50.0

@@ -5,8 +5,11 @@ Each DH link ``i`` is one MuJoCo body whose hinge turns about its local z axis; 
 approximation: each link's mass (:data:`~sandshape.robot.config.LINK_MASSES`) is a uniform
 capsule along the link (radius 4-6 cm), the tool a solid 2 x 2 x 15 cm aluminium box; every
 joint carries ``RobotConfig.armature`` of reflected rotor inertia and no friction. Joints are
-position-limited, motors torque-limited as the UR5e. Nothing collides: the sand is the height-map
-simulator, not MuJoCo geometry, and the tray is only drawn. Several arms (one per sand box of a
+position-limited, motors torque-limited as the UR5e. Nothing collides (``contype 0``): the sand is
+the height-map simulator, not MuJoCo geometry. The tray's walls (``wall_*``) and the camera's
+housing (``camera_body``, a :data:`CAMERA_HOUSING` box in geom group 4, hidden from renders) are
+the obstacles whose distance to the arm's links and tool ``sandshape execute --dry-run`` checks
+(:func:`arm_geoms`, :func:`obstacle_geoms`). Several arms (one per sand box of a
 batch) can share one model; they are independent and coincide in space.
 """
 
@@ -21,6 +24,10 @@ LINK_RADII = (0.06, 0.054, 0.04, 0.04, 0.04, 0.035)
 """Capsule radius of each link [m] (drawing and inertia)."""
 TOOL_SITE = "tool_bottom"
 CAMERA = "depth_camera"
+CAMERA_HOUSING = (0.18, 0.04, 0.04)
+"""Extent of the depth camera's housing along its x (right), y (down), z (optical axis) [m]: a
+ZED 2i is 175 x 30 x 43 mm, a RealSense D435 90 x 25 x 25 mm; the larger of both."""
+WALLS = ("wall_y0", "wall_yL", "wall_x0", "wall_xL")
 
 
 def _vec(values) -> str:
@@ -54,8 +61,8 @@ def _arm(prefix: str, robot: RobotConfig) -> str:
         )
     length = robot.tool_length
     parts += [
-        f'<geom type="box" size="0.01 0.01 {length / 2:.10g}" pos="0 0 {length / 2:.10g}" '
-        f'mass="{TOOL_MASS}" rgba="0.85 0.55 0.2 1"/>',
+        f'<geom name="{prefix}tool" type="box" size="0.01 0.01 {length / 2:.10g}" '
+        f'pos="0 0 {length / 2:.10g}" mass="{TOOL_MASS}" rgba="0.85 0.55 0.2 1"/>',
         f'<site name="{prefix}{TOOL_SITE}" pos="0 0 {length:.10g}" size="0.004"/>',
     ]
     parts.append("</body>" * 13)
@@ -78,15 +85,19 @@ def _tray(sand: SandConfig, heightfield: bool) -> str:
         f'size="{bx / 2} {by / 2} {sand.h0 / 2}" rgba="0.86 0.76 0.55 1"/>'
     )
     geoms = [sand_geom]
-    for x, y, sx, sy in (
-        (bx / 2, -wall, bx / 2 + 2 * wall, wall),
-        (bx / 2, by + wall, bx / 2 + 2 * wall, wall),
-        (-wall, by / 2, wall, by / 2),
-        (bx + wall, by / 2, wall, by / 2),
+    for name, (x, y, sx, sy) in zip(
+        WALLS,
+        (
+            (bx / 2, -wall, bx / 2 + 2 * wall, wall),
+            (bx / 2, by + wall, bx / 2 + 2 * wall, wall),
+            (-wall, by / 2, wall, by / 2),
+            (bx + wall, by / 2, wall, by / 2),
+        ),
+        strict=True,
     ):
         geoms.append(
-            f'<geom type="box" pos="{x} {y} {top / 2}" size="{sx} {sy} {top / 2}" '
-            'rgba="0.4 0.3 0.2 1"/>'
+            f'<geom name="{name}" type="box" pos="{x} {y} {top / 2}" '
+            f'size="{sx} {sy} {top / 2}" rgba="0.4 0.3 0.2 1"/>'
         )
     return "\n".join(geoms)
 
@@ -100,9 +111,12 @@ def _camera(sand: SandConfig, camera=None) -> str:
     camera = camera or Camera.default(sand)
     right, down = camera.pose.rotation[:, 0], camera.pose.rotation[:, 1]
     # MuJoCo cameras look along -z with x right and y up; the optical frame has y down
+    half = _vec(np.asarray(CAMERA_HOUSING) / 2)
     return (
         f'<camera name="{CAMERA}" pos="{_vec(camera.pose.position)}" '
-        f'xyaxes="{_vec(right)} {_vec(-down)}" fovy="{camera.vfov_deg:.10g}"/>'
+        f'xyaxes="{_vec(right)} {_vec(-down)}" fovy="{camera.vfov_deg:.10g}"/>\n'
+        f'<geom name="camera_body" type="box" group="4" pos="{_vec(camera.pose.position)}" '
+        f'xyaxes="{_vec(right)} {_vec(down)}" size="{half}" rgba="0.1 0.1 0.1 1"/>'
     )
 
 
@@ -166,8 +180,34 @@ def mjcf(
 """
 
 
-def build_mujoco(robot: RobotConfig | None = None, sand: SandConfig | None = None, n_arms: int = 1):
+def build_mujoco(
+    robot: RobotConfig | None = None,
+    sand: SandConfig | None = None,
+    n_arms: int = 1,
+    camera=None,
+):
     """Compiled ``mujoco.MjModel`` of :func:`mjcf`."""
     import mujoco
 
-    return mujoco.MjModel.from_xml_string(mjcf(robot, sand, n_arms))
+    return mujoco.MjModel.from_xml_string(mjcf(robot, sand, n_arms, camera=camera))
+
+
+def arm_geoms(model, arm: int = 0) -> np.ndarray:
+    """Geom ids of arm ``arm``'s six link capsules and its tool."""
+    import mujoco
+
+    bodies = {model.body(f"arm{arm}_link{i + 1}").id for i in range(6)}
+    links = [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] in bodies and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+    ]
+    return np.array([*links, model.geom(f"arm{arm}_tool").id])
+
+
+def obstacle_geoms(model) -> dict[str, np.ndarray]:
+    """Geom ids of the obstacles the arm must keep clear of: ``walls`` and ``camera``."""
+    return {
+        "walls": np.array([model.geom(name).id for name in WALLS]),
+        "camera": np.array([model.geom("camera_body").id]),
+    }

@@ -204,3 +204,34 @@ def test_q_steps_and_the_files_own_limits_cannot_pass(traj, tmp_path):
         read_trajectory(_edited_copy(tmp_path, "fast", fast_steps))
     # the unedited file still reads
     assert read_trajectory(_edited_copy(tmp_path, "same")).position.shape == traj.position.shape
+
+
+def test_execute_dry_run_fails_on_a_broken_threshold(traj, tmp_path):
+    path = tmp_path / "traj.csv"
+    write_trajectory(traj, path)
+    runner = CliRunner()
+    ok = runner.invoke(app, ["execute", str(path), "--dry-run", "--out", str(tmp_path / "r.json")])
+    assert ok.exit_code == 0, ok.output
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["failed"] == [] and report["wall_clearance_mm"] > 2
+    assert 0 < max(report["peak_torque_pct"]) < 80
+    # the default camera is 0.20 m from this arm; one 5 cm above its wrist is in its way
+    kin = UR5eKinematics(traj.robot)
+    wrist = kin.joint_origins(traj.position[0])[5]  # DH frame 4's origin: the wrist
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps({"position": (wrist + [0.0, 0.0, 0.05]).tolist(),
+                                  "look_at": [0.16, 0.30, 0.06]}))  # fmt: skip
+    near = runner.invoke(app, ["execute", str(path), "--dry-run", "--extrinsics", str(camera)])
+    assert near.exit_code == 1, near.output
+    assert "clearance to the camera" in near.output and "Traceback" not in near.output
+    tight = runner.invoke(app, ["execute", str(path), "--dry-run", "--max-tracking-mm", "0.01"])
+    assert tight.exit_code == 1 and "tracking error" in tight.output
+    weak = runner.invoke(app, ["execute", str(path), "--dry-run", "--max-torque-pct", "1"])
+    assert weak.exit_code == 1 and "torque" in weak.output
+
+
+def test_replay_measures_clearance_to_the_walls():
+    # the 2 cm tool centred 5 mm from the y = 0 wall overlaps it by 5 mm
+    edge = plan_trajectory(np.array([[0.16, 0.16, 0.08], [0.16, 0.005, 0.05]]))
+    result = replay(edge, SandConfig())
+    assert result.clearance["walls"] == pytest.approx(-0.005, abs=5e-4)
