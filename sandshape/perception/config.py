@@ -38,7 +38,8 @@ class CameraConfig:
     The default is the paper's ZED 2i-like camera: 0.37 m above the sand, 0.10 m outside the
     box's ``y = L`` edge, centred on it in x, 70 deg vertical field of view, depth valid from
     0.3 m to 1.0 m, at 448 x 252 pixels (the ZED's VGA 672 x 376 scaled by 2/3), which gives
-    every cell of the default 32 x 32 box at least 6 pixels (the far corners; 14 on average):
+    every inner cell of the default 32 x 32 box at least 6 pixels (14 on average; 4 on the far
+    corner cells, whose points within 3 mm of the walls are dropped):
     every 1 cm cell is resolved, at under half the rays of VGA. The ``y = L`` side is the one
     opposite the robot arm, whose base stands in front of the ``y = 0`` edge: a camera there
     would sit where the forearm passes and lose up to two thirds of the box behind the arm.

@@ -307,8 +307,8 @@ def _at_edge(depth, item, p, width, n_pix, d, edge_jump):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
-              edge_jump, item, heights, counts):  # fmt: skip
+def _bin_item(depth, origin, dirs, c, zmax, wall, boxes, capsules, margin, near, far, mode,
+              width, edge_jump, item, heights, counts):  # fmt: skip
     rows, cols = heights.shape[1], heights.shape[2]
     n_pix = depth.shape[1]
     for p in range(n_pix):
@@ -320,7 +320,10 @@ def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, 
         x = origin[0] + z_cam * dirs[p, 0]
         y = origin[1] + z_cam * dirs[p, 1]
         z = origin[2] + z_cam * dirs[p, 2]
-        if not (0.0 <= x < cols * c and 0.0 <= y < rows * c and -margin <= z <= zmax):
+        # ``wall``: points this close to a wall's inner face in x or y may lie on the face
+        if not (
+            wall <= x < cols * c - wall and wall <= y < rows * c - wall and -margin <= z <= zmax
+        ):
             continue
         if _on_robot(boxes, capsules, item, x, y, z, margin):
             continue
@@ -344,26 +347,27 @@ def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, 
 
 
 @njit(cache=True, error_model="numpy")
-def bin_points_serial(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode,
-                      width, edge_jump, heights, counts):  # fmt: skip
+def bin_points_serial(depth, origin, dirs, c, zmax, wall, boxes, capsules, margin, near, far,
+                      mode, width, edge_jump, heights, counts):  # fmt: skip
     """Same as ``bin_points`` on one thread."""
     for item in range(depth.shape[0]):
-        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
-                  edge_jump, item, heights, counts)  # fmt: skip
+        _bin_item(depth, origin, dirs, c, zmax, wall, boxes, capsules, margin, near, far, mode,
+                  width, edge_jump, item, heights, counts)  # fmt: skip
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def bin_points(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
-               edge_jump, heights, counts):  # fmt: skip
+def bin_points(depth, origin, dirs, c, zmax, wall, boxes, capsules, margin, near, far, mode,
+               width, edge_jump, heights, counts):  # fmt: skip
     """Bin the depth pixels of every item into cell heights (mean, min or max) and counts.
 
     ``depth`` (B, P) float32 [m], ``dirs`` (P, 3) world ray directions of unit optical-axis
-    component; points outside the box, above ``zmax`` or within ``margin`` of a robot shape are
-    dropped. ``heights`` (B, H, W) and ``counts`` must be zero on entry; empty cells stay 0.
+    component; points outside the box shrunk by ``wall`` in x and y (the walls' inner faces),
+    above ``zmax`` or within ``margin`` of a robot shape are dropped. ``heights`` (B, H, W) and
+    ``counts`` must be zero on entry; empty cells stay 0.
     """
     for item in prange(depth.shape[0]):
-        _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
-                  edge_jump, item, heights, counts)  # fmt: skip
+        _bin_item(depth, origin, dirs, c, zmax, wall, boxes, capsules, margin, near, far, mode,
+                  width, edge_jump, item, heights, counts)  # fmt: skip
 
 
 # -- noise ----------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sandshape.errors import ConfigError
+from sandshape.sim.config import SandConfig
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,25 @@ class Occluders:
         boxes[:, 0, 3:5] = pos[:, :2] + half
         boxes[:, 0, 5] = pos[:, 2] + tool_height
         return cls(boxes, np.zeros((pos.shape[0], 0, 7)))
+
+    @classmethod
+    def tray(
+        cls, sand: SandConfig, batch_size: int = 1, thickness: float = 0.01, rim: float = 0.03
+    ) -> Occluders:
+        """The four walls of the sand tray as boxes: ``thickness`` [m] outside the box's
+        edges, from the floor to ``rim`` [m] above the flat bed ``h0`` (as the MuJoCo model
+        draws them), to render what a real camera sees of the tray."""
+        bx, by = sand.box_size
+        top, t = sand.h0 + rim, thickness
+        walls = np.array(
+            [
+                [-t, -t, 0.0, bx + t, 0.0, top],
+                [-t, by, 0.0, bx + t, by + t, top],
+                [-t, 0.0, 0.0, 0.0, by, top],
+                [bx, 0.0, 0.0, bx + t, by, top],
+            ]
+        )
+        return cls(np.repeat(walls[None], batch_size, axis=0), np.zeros((batch_size, 0, 7)))
 
     def __add__(self, other: Occluders) -> Occluders:
         """Both sets of shapes (same batch size)."""

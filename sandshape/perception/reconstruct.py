@@ -25,6 +25,11 @@ _MODES = {Binning.MEAN: kernels.MEAN, Binning.MIN: kernels.MIN, Binning.MAX: ker
 HARMONIC_MAX_ITER = 500
 HARMONIC_TOL = 1e-7
 
+WALL_MARGIN = 0.003
+"""Points within this [m] of a wall's inner face are dropped: 3 mm covers a depth camera's
+noise at 0.5 m (about 1 mm) and a calibration good to a few tenths of a degree, and leaves 7 of
+the 10 mm of an edge cell."""
+
 
 @dataclass(frozen=True)
 class Reconstruction:
@@ -93,6 +98,10 @@ class Reconstructor:
         Drop pixels whose depth differs from a 4-neighbour's by more than this [m]: the
         flying pixels a depth camera reports across an occlusion edge (tool silhouette, pit
         rim), which would otherwise put sand in mid-air. None keeps every pixel.
+    wall_margin : float
+        Drop points within this distance [m] of the box's walls in x or y: points on a wall's
+        inner face lie at its x (or y) and would raise the edge cells to the wall's height.
+        Default :data:`WALL_MARGIN`.
     """
 
     def __init__(
@@ -104,7 +113,11 @@ class Reconstructor:
         fill_value: float | None = None,
         robot_margin: float = 0.005,
         edge_filter: float | None = 0.01,
+        wall_margin: float = WALL_MARGIN,
     ) -> None:
+        if not 0 <= wall_margin < min(sand.box_size) / 2:
+            raise ConfigError(f"wall_margin must be >= 0 m and inside the box, got {wall_margin}")
+        self.wall_margin = float(wall_margin)
         self.camera = camera
         self.sand = sand
         self.binning = Binning(binning)
@@ -139,9 +152,9 @@ class Reconstructor:
         )
         binner(
             flat, self.camera.pose.position, self._dirs, float(self.sand.cell_size),
-            float(self.sand.max_height), robot.boxes, robot.capsules, self.robot_margin,
-            float(self.camera.near), float(self.camera.far), _MODES[self.binning], k.width,
-            self.edge_filter, heights, counts,
+            float(self.sand.max_height), self.wall_margin, robot.boxes, robot.capsules,
+            self.robot_margin, float(self.camera.near), float(self.camera.far),
+            _MODES[self.binning], k.width, self.edge_filter, heights, counts,
         )  # fmt: skip
         fill_empty(heights, counts > 0, self.fill, self.fill_value)
         return Reconstruction(heights, counts)

@@ -33,8 +33,10 @@ def test_flat_bed_is_h0_everywhere_and_every_cell_is_resolved():
     heights = np.full((3, *SAND.grid_shape), SAND.h0)
     result = reconstruct(heights)
     assert np.abs(result.heights - SAND.h0).max() < FLAT_TOL
-    # the default camera resolves every 1 cm cell: several pixels on even the farthest cells
-    assert result.counts.min() >= 6
+    # the default camera resolves every 1 cm cell: several pixels on even the farthest cells,
+    # whose outer 3 mm along the walls (the wall margin) are dropped
+    assert result.counts.min() >= 4
+    assert result.counts[:, 1:-1, 1:-1].min() >= 6
 
 
 def test_a_pit_is_found_at_its_cells_and_depth():
