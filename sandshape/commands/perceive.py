@@ -1,4 +1,4 @@
-"""``sandshape perceive``: a real depth image + calibration -> the sand's height map (.npy)."""
+"""``sandshape perceive``: real depth images + calibration -> the sand's height map (.npy)."""
 
 from __future__ import annotations
 
@@ -7,16 +7,35 @@ from pathlib import Path
 import typer
 
 from sandshape.commands import user_errors
+from sandshape.commands.robot_options import (
+    base_position_option,
+    base_yaw_option,
+    registration_option,
+    tool_length_option,
+)
 
 
 @user_errors
 def perceive(
-    depth: Path = typer.Argument(..., help="Depth image: 16-bit PNG in mm, or .npy in metres."),
+    depth: list[Path] = typer.Argument(
+        ...,
+        help="Depth image(s): 16-bit PNG in mm, or .npy in metres; several frames of one "
+        "still scene are averaged per pixel.",
+    ),
     intrinsics: Path = typer.Option(
         ..., "--intrinsics", help="Intrinsics: JSON, or ROS CameraInfo / calibration YAML."
     ),
     extrinsics: Path = typer.Option(
-        ..., "--extrinsics", help="Camera pose in the box frame (JSON)."
+        ...,
+        "--extrinsics",
+        "--calibration",
+        help="Camera pose in the box frame (JSON), e.g. written by 'sandshape calibrate'.",
+    ),
+    rectified: bool = typer.Option(
+        False,
+        "--rectified",
+        help="The depth image is rectified: use the calibration's projection matrix and no "
+        "distortion. Default: nonzero distortion is applied (OpenCV's model) to a raw image.",
     ),
     out: Path = typer.Option(Path("heights.npy"), "--out", help="Height map to write (.npy, m)."),
     plot: Path = typer.Option(None, "--plot", help="Also draw depth and height map to this PNG."),
@@ -44,8 +63,24 @@ def perceive(
     tool_size: str = typer.Option(
         "0.02,0.02,0.15", "--tool-size", help="Tool box 'x,y,z' extent [m]."
     ),
+    joints: str = typer.Option(
+        None,
+        "--joints",
+        help="The UR5e's joint angles 'q1,...,q6' [rad] when the image was taken: its links "
+        "and tool (placed by the registration) are not sand.",
+    ),
+    robot_margin: float = typer.Option(
+        0.005, "--robot-margin", help="Drop points this close to the tool or an arm link [m]."
+    ),
+    wall_margin: float = typer.Option(
+        0.003, "--wall-margin", help="Drop points this close to the box walls in x or y [m]."
+    ),
+    registration: Path = registration_option(),
+    base_position: str = base_position_option(),
+    base_yaw: float = base_yaw_option(),
+    tool_length: float = tool_length_option(),
 ) -> None:
-    """Rebuild the sand's height map from one depth image of a camera beside the box."""
+    """Rebuild the sand's height map from depth images of a camera beside the box."""
     import numpy as np
 
     from sandshape.errors import ConfigError
@@ -68,24 +103,37 @@ def perceive(
             f"{binning!r}, {fill!r}"
         ) from None
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
-    image = read_depth(depth, depth_scale)
-    camera = Camera(read_intrinsics(intrinsics), read_pose(extrinsics), near, far)
+    camera = Camera(read_intrinsics(intrinsics, rectified), read_pose(extrinsics), near, far)
     k = camera.intrinsics
-    if image.shape != (k.height, k.width):
-        raise PerceptionInputError(
-            f"{depth}: image is {image.shape[1]} x {image.shape[0]} px but the intrinsics say "
-            f"{k.width} x {k.height}"
+    frames = []
+    for path in depth:
+        frame = read_depth(path, depth_scale)
+        if frame.shape != (k.height, k.width):
+            raise PerceptionInputError(
+                f"{path}: image is {frame.shape[1]} x {frame.shape[0]} px but the intrinsics "
+                f"say {k.width} x {k.height}"
+            )
+        frames.append(frame)
+    image = _average(np.stack(frames))
+    depth = depth[0]
+    if k.distortion:
+        typer.echo(
+            f"undistorting a raw image with {len(k.distortion)} lens coefficients (pass "
+            "--rectified for a rectified image)"
         )
     camera.box_window(sand, sand.max_height)  # raises when the box is not in view at all
-    robot = None
+    if not (edge_filter >= 0 and robot_margin >= 0):
+        raise ConfigError("--edge-filter and --robot-margin must be >= 0 m")
+    size = _triple("--tool-size", tool_size)
+    robot = Occluders.empty(1)
     if tool is not None:
-        pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
-        robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
-    if not edge_filter >= 0:
-        raise ConfigError(f"--edge-filter must be >= 0 m, got {edge_filter}")
+        robot = Occluders.tool(np.array([_triple("--tool", tool)]), (size[0], size[1]), size[2])
+    if joints is not None:
+        robot = robot + _arm(joints, size, registration, base_position, base_yaw, tool_length)
     reconstructor = Reconstructor(
-        camera, sand, bin_mode, fill_mode, edge_filter=edge_filter if edge_filter > 0 else None
-    )
+        camera, sand, bin_mode, fill_mode, robot_margin=robot_margin,
+        edge_filter=edge_filter if edge_filter > 0 else None, wall_margin=wall_margin,
+    )  # fmt: skip
     result = reconstructor(image[None], robot)
     observed = result.observed[0]
     valid = int(np.isfinite(image).sum())
@@ -108,17 +156,36 @@ def perceive(
 
 
 def _triple(flag: str, text: str) -> tuple[float, float, float]:
-    import math
+    from sandshape.commands.robot_options import numbers
 
-    from sandshape.errors import ConfigError
+    return numbers(flag, text, 3)  # type: ignore[return-value]
 
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise ConfigError(f"{flag} must be three numbers 'x,y,z' in metres, got {text!r}")
-    return values  # type: ignore[return-value]
+
+def _average(frames):
+    """Per-pixel mean of the frames that returned a depth (NaN where none did)."""
+    import warnings
+
+    import numpy as np
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels stay NaN
+        return np.nanmean(frames, axis=0).astype(np.float32)
+
+
+def _arm(joints, tool_size, registration, base_position, base_yaw, tool_length):
+    """Occluders of the UR5e at ``joints``: its six links and its tool (vertical box)."""
+    import numpy as np
+
+    from sandshape.commands.robot_options import numbers, robot_config
+    from sandshape.perception import Occluders
+    from sandshape.robot.kinematics import UR5eKinematics
+
+    robot = robot_config(registration, base_position, base_yaw, tool_length)
+    q = np.array(numbers("--joints", joints, 6))
+    kinematics = UR5eKinematics(robot)
+    capsules = kinematics.link_capsules(q)[None]
+    tool = Occluders.tool(kinematics.tool_position(q)[None], tool_size[:2], robot.tool_length)
+    return tool + Occluders(np.zeros((1, 0, 6)), capsules)
 
 
 def _plot(path: Path, image, heights, observed, sand) -> Path:

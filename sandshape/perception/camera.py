@@ -17,10 +17,57 @@ from sandshape.errors import ConfigError
 from sandshape.perception.config import CameraConfig
 from sandshape.sim.config import SandConfig
 
+UNDISTORT_ITERATIONS = 20
+"""Newton iterations inverting the distortion (quadratic convergence: a handful suffice)."""
+
+
+def distort(x: np.ndarray, y: np.ndarray, coeffs: tuple[float, ...]):
+    """OpenCV's lens model (``plumb_bob`` / ``rational_polynomial``): distorted normalised
+    image coordinates of undistorted ones ``(x, y)`` (z = 1), ``coeffs = (k1, k2, p1, p2[, k3[,
+    k4, k5, k6]])``."""
+    k = np.zeros(8)
+    k[: len(coeffs)] = coeffs
+    k1, k2, p1, p2, k3, k4, k5, k6 = k
+    r2 = x * x + y * y
+    radial = (1 + r2 * (k1 + r2 * (k2 + r2 * k3))) / (1 + r2 * (k4 + r2 * (k5 + r2 * k6)))
+    xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+    yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    return xd, yd
+
+
+UNDISTORT_TOL = 1e-10
+"""Largest distorted-coordinate error of an undistorted point (~1e-7 px); beyond it (where the
+lens model does not invert, far outside the calibrated field) the pixel has no ray (NaN)."""
+
+
+def undistort(xd: np.ndarray, yd: np.ndarray, coeffs: tuple[float, ...]):
+    """Inverse of :func:`distort`: Newton's method on the 2-D lens map (OpenCV's fixed-point
+    iteration diverges towards the corners of a wide lens), NaN where it does not converge."""
+    x, y = xd.copy(), yd.copy()
+    h = 1e-6  # central differences: Jacobian error ~h^2
+    with np.errstate(all="ignore"):
+        for _ in range(UNDISTORT_ITERATIONS):
+            fx, fy = distort(x, y, coeffs)
+            ex, ey = fx - xd, fy - yd
+            ax, ay = distort(x + h, y, coeffs)
+            bx, by = distort(x - h, y, coeffs)
+            cx, cy = distort(x, y + h, coeffs)
+            dx, dy = distort(x, y - h, coeffs)
+            j11, j21 = (ax - bx) / (2 * h), (ay - by) / (2 * h)
+            j12, j22 = (cx - dx) / (2 * h), (cy - dy) / (2 * h)
+            det = j11 * j22 - j12 * j21
+            x = x - (j22 * ex - j12 * ey) / det
+            y = y - (j11 * ey - j21 * ex) / det
+        fx, fy = distort(x, y, coeffs)
+        bad = ~(np.hypot(fx - xd, fy - yd) <= UNDISTORT_TOL)
+    x[bad] = np.nan
+    y[bad] = np.nan
+    return x, y
+
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics of a rectified (distortion-free) image.
+    """Pinhole intrinsics, with OpenCV's lens distortion for a raw (unrectified) image.
 
     Parameters
     ----------
@@ -30,6 +77,9 @@ class Intrinsics:
         Focal lengths [px].
     cx, cy : float
         Principal point [px].
+    distortion : tuple of float
+        OpenCV's ``(k1, k2, p1, p2[, k3[, k4, k5, k6]])`` (ROS ``plumb_bob`` has 5,
+        ``rational_polynomial`` 8); empty or all zero for a rectified image.
     """
 
     width: int
@@ -38,6 +88,7 @@ class Intrinsics:
     fy: float
     cx: float
     cy: float
+    distortion: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         values = (self.fx, self.fy, self.cx, self.cy)
@@ -45,6 +96,13 @@ class Intrinsics:
             raise ConfigError(f"image size must be positive, got {self.width} x {self.height}")
         if not (all(math.isfinite(v) for v in values) and self.fx > 0 and self.fy > 0):
             raise ConfigError(f"intrinsics need finite fx, fy > 0 and finite cx, cy, got {values}")
+        coeffs = tuple(float(v) for v in self.distortion)
+        if len(coeffs) not in (0, 4, 5, 8) or not all(math.isfinite(v) for v in coeffs):
+            raise ConfigError(
+                f"distortion must be 4, 5 or 8 finite OpenCV coefficients, got {coeffs}"
+            )
+        # all-zero coefficients are no distortion: one form for equal cameras
+        object.__setattr__(self, "distortion", coeffs if any(coeffs) else ())
 
     @classmethod
     def from_fov(cls, width: int, height: int, vfov_deg: float) -> Intrinsics:
@@ -54,16 +112,27 @@ class Intrinsics:
 
     def crop(self, u0: int, v0: int, u1: int, v1: int) -> Intrinsics:
         """The intrinsics of the sub-image of columns ``u0:u1`` and rows ``v0:v1``."""
-        return Intrinsics(u1 - u0, v1 - v0, self.fx, self.fy, self.cx - u0, self.cy - v0)
+        return Intrinsics(
+            u1 - u0, v1 - v0, self.fx, self.fy, self.cx - u0, self.cy - v0, self.distortion
+        )
 
     def pixel_rays(self) -> np.ndarray:
-        """``(height, width, 3)`` camera-frame ray of each pixel, scaled to z = 1."""
+        """``(height, width, 3)`` camera-frame ray of each pixel, scaled to z = 1 (through the
+        lens model when the image is distorted; NaN where the model does not invert)."""
         u = (np.arange(self.width) - self.cx) / self.fx
         v = (np.arange(self.height) - self.cy) / self.fy
         rays = np.ones((self.height, self.width, 3))
         rays[..., 0] = u[None, :]
         rays[..., 1] = v[:, None]
+        if self.distortion:
+            rays[..., 0], rays[..., 1] = undistort(rays[..., 0], rays[..., 1], self.distortion)
         return rays
+
+    def to_pixels(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Pixel coordinates ``(..., 2)`` of normalised image coordinates (z = 1)."""
+        if self.distortion:
+            x, y = distort(x, y, self.distortion)
+        return np.stack([self.fx * x + self.cx, self.fy * y + self.cy], axis=-1)
 
 
 @dataclass(frozen=True)
@@ -165,9 +234,7 @@ class Camera:
         k = self.intrinsics
         depth = cam[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            uv = np.stack(
-                [k.fx * cam[..., 0] / depth + k.cx, k.fy * cam[..., 1] / depth + k.cy], axis=-1
-            )
+            uv = k.to_pixels(cam[..., 0] / depth, cam[..., 1] / depth)
         return uv, depth
 
     def crop(self, u0: int, v0: int, u1: int, v1: int) -> Camera:

@@ -4,15 +4,23 @@ Depth images
 ------------
 ``.png``: 16-bit single-channel, depth in millimetres (``depth_scale`` metres per unit), 0 =
 no return, as ZED, RealSense and ROS ``16UC1`` images are saved. ``.npy``: a 2-D float array of
-depth in metres, NaN or 0 = no return. Images must be rectified (distortion-free).
+depth in metres, NaN or 0 = no return. A raw image is undistorted with the intrinsics' lens model.
 
 Intrinsics
 ----------
 JSON: ``width``, ``height`` and either ``fx, fy, cx, cy``, or ``K`` (3 x 3 or 9 numbers), or
-``vfov_deg`` (square pixels, centred principal point). YAML: a ROS ``camera_calibration`` file
-(``image_width``, ``image_height``, ``camera_matrix: {data: [...]}``, optional
-``projection_matrix``) or a ``CameraInfo`` message (``width``, ``height``, ``K``/``k``, optional
-``P``/``p``); the projection matrix (the rectified camera) wins over ``K`` when present.
+``vfov_deg`` (square pixels, centred principal point), optional ``distortion`` (OpenCV order)
+and ``distortion_model``. YAML: a ROS ``camera_calibration`` file (``image_width``,
+``image_height``, ``camera_matrix: {data: [...]}``, ``distortion_coefficients``, optional
+``projection_matrix``) or a ``CameraInfo`` message as ``rostopic echo -n1`` (ROS 1: ``K``,
+``D``, ``P``) or ``ros2 topic echo --once`` (ROS 2: ``k``, ``d``, ``p``, one number a line)
+write it, the trailing ``---`` included.
+
+Distortion is never ignored. Zero distortion: the projection matrix (the rectified camera) wins
+over ``K`` when present. Nonzero ``plumb_bob`` or ``rational_polynomial`` distortion: the image
+is taken as raw and undistorted with ``K`` and OpenCV's model, unless ``rectified=True`` (a
+rectified image, ROS ``image_rect``), which uses the projection matrix and no distortion. Other
+models (``equidistant`` fisheye, ...), binning and a region of interest are refused.
 
 Extrinsics
 ----------
@@ -112,23 +120,30 @@ def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PN
 
 
 def _load_mapping(path: Path) -> dict:
-    text = path.read_text()
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".yaml", ".yml"):
+        raise PerceptionInputError(f"{path}: calibration files are .json, .yaml or .yml")
+    text = path.read_text()
+    documents = []
     try:
         if suffix == ".json":
             data = json.loads(text)
-        elif suffix in (".yaml", ".yml"):
+        else:
             import yaml
 
-            data = yaml.safe_load(text)
-        else:
-            raise PerceptionInputError(f"{path}: calibration files are .json, .yaml or .yml")
+            # ``rostopic echo -n1`` / ``ros2 topic echo --once`` end the message with "---"
+            documents = [d for d in yaml.safe_load_all(text) if d is not None]
+            data = documents[0] if len(documents) == 1 else None
     except (json.JSONDecodeError, ValueError) as err:
         raise PerceptionInputError(f"{path}: not valid {suffix[1:].upper()} ({err})") from None
     except Exception as err:  # yaml.YAMLError and friends
         if isinstance(err, PerceptionInputError):
             raise
         raise PerceptionInputError(f"{path}: not valid YAML ({err})".replace("\n", " ")) from None
+    if len(documents) > 1:
+        raise PerceptionInputError(
+            f"{path}: expected one YAML document (one message), got {len(documents)}"
+        )
     if not isinstance(data, dict):
         raise PerceptionInputError(f"{path}: expected a mapping of named fields at the top")
     return data
@@ -153,10 +168,59 @@ def _first(data: dict, *names: str):
     return None, None
 
 
-def read_intrinsics(path: Path | str) -> Intrinsics:
-    """Pinhole intrinsics from a JSON or ROS-style YAML file (see the module docstring)."""
+#: Lens models whose OpenCV coefficients are applied, and how many coefficients each takes.
+DISTORTION_MODELS = {"plumb_bob": (4, 5), "rational_polynomial": (8,), "": (4, 5, 8)}
+
+
+def _distortion(path: Path, data: dict) -> tuple[float, ...]:
+    """The file's nonzero distortion coefficients (empty when none or all zero)."""
+    name, value = _first(data, "distortion_coefficients", "distortion", "D", "d")
+    if value is None:
+        return ()
+    if isinstance(value, dict) and "data" in value:
+        value = value["data"]
+    try:
+        coeffs = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise PerceptionInputError(f"{path}: '{name}' must be numbers") from None
+    if not np.all(np.isfinite(coeffs)):
+        raise PerceptionInputError(f"{path}: '{name}' must be finite numbers")
+    if not coeffs.any():
+        return ()
+    model = str(data.get("distortion_model") or "").strip()
+    if model not in DISTORTION_MODELS:
+        raise PerceptionInputError(
+            f"{path}: distortion model '{model}' is not supported (plumb_bob or "
+            "rational_polynomial); rectify the depth image and give the rectified camera"
+        )
+    if coeffs.size not in DISTORTION_MODELS[model]:
+        raise PerceptionInputError(
+            f"{path}: '{name}' has {coeffs.size} coefficients, {model or 'OpenCV'} takes "
+            f"{' or '.join(map(str, DISTORTION_MODELS[model]))}"
+        )
+    return tuple(coeffs.tolist())
+
+
+def _no_binning_or_roi(path: Path, data: dict) -> None:
+    binning = [data.get(key) or 0 for key in ("binning_x", "binning_y")]
+    roi = data.get("roi") if isinstance(data.get("roi"), dict) else {}
+    if max(binning) > 1 or (roi.get("width") or 0) > 0 or (roi.get("height") or 0) > 0:
+        raise PerceptionInputError(
+            f"{path}: binned or region-of-interest camera info is not supported; give the "
+            "full-resolution calibration"
+        )
+
+
+def read_intrinsics(path: Path | str, rectified: bool = False) -> Intrinsics:
+    """Pinhole intrinsics (and distortion) from a JSON or ROS-style YAML file.
+
+    ``rectified``: the depth image is rectified; a file with nonzero distortion then gives its
+    projection matrix and no distortion (see the module docstring).
+    """
     path = _exists(Path(path))
     data = _load_mapping(path)
+    _no_binning_or_roi(path, data)
+    distortion = _distortion(path, data)
     _, width = _first(data, "width", "image_width")
     _, height = _first(data, "height", "image_height")
     if not (isinstance(width, int) and isinstance(height, int) and width > 0 and height > 0):
@@ -166,18 +230,27 @@ def read_intrinsics(path: Path | str) -> Intrinsics:
         )
     try:
         if all(key in data for key in ("fx", "fy", "cx", "cy")):
+            if rectified and distortion:
+                raise PerceptionInputError(
+                    f"{path}: a rectified image needs its rectified camera, but the file gives "
+                    "fx, fy, cx, cy with distortion"
+                )
             fx, fy, cx, cy = (float(data[key]) for key in ("fx", "fy", "cx", "cy"))
-            return Intrinsics(width, height, fx, fy, cx, cy)
+            return Intrinsics(width, height, fx, fy, cx, cy, distortion)
         name, proj = _first(data, "projection_matrix", "P", "p")
-        if proj is not None:
+        if proj is not None and (rectified or not distortion):
             p = _numbers(path, name, proj, 12).reshape(3, 4)
             if p[0, 0] > 0 and p[1, 1] > 0:
                 return Intrinsics(width, height, p[0, 0], p[1, 1], p[0, 2], p[1, 2])
+        if rectified and distortion:
+            raise PerceptionInputError(
+                f"{path}: a rectified image needs the projection matrix (P), which is missing"
+            )
         name, k = _first(data, "camera_matrix", "K", "k")
         if k is not None:
             k = _numbers(path, name, k, 9).reshape(3, 3)
-            return Intrinsics(width, height, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-        if "vfov_deg" in data:
+            return Intrinsics(width, height, k[0, 0], k[1, 1], k[0, 2], k[1, 2], distortion)
+        if "vfov_deg" in data and not distortion:
             vfov = float(data["vfov_deg"])
             if not 0 < vfov < 180:
                 raise PerceptionInputError(f"{path}: vfov_deg must lie in (0, 180)")

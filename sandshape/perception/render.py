@@ -87,7 +87,8 @@ class DepthRenderer:
                 raise ConfigError("the camera does not see the sand box: check its pose")
             self._reach = reach[pixels]
         else:
-            pixels = np.arange(camera.intrinsics.width * camera.intrinsics.height)
+            # (a lens model that does not invert at some pixels leaves them without a ray)
+            pixels = np.flatnonzero(np.isfinite(camera.world_rays()).all(axis=1))
             self._reach = None
         self.camera = camera
         self.pixels = pixels

@@ -121,6 +121,15 @@ class UR5eKinematics:
         origins = [self.data.oMi[j].translation for j in range(1, 7)]
         return np.array([*origins, flange, tool])
 
+    def link_capsules(self, q: np.ndarray) -> np.ndarray:
+        """``(6, 7)`` capsules ``[ax, ay, az, bx, by, bz, radius]`` [m] of the six links at
+        joints ``q``: from each DH frame's origin to the next, the MuJoCo model's link geoms
+        (radii :data:`~sandshape.robot.mujoco_model.LINK_RADII`); the tool is not among them."""
+        from sandshape.robot.mujoco_model import LINK_RADII
+
+        origins = self.joint_origins(q)[:7]
+        return np.column_stack([origins[:-1], origins[1:], LINK_RADII])
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Tool Jacobian (6, 6): linear velocity of the tool bottom and angular velocity, both in
         box-frame axes, per joint velocity."""

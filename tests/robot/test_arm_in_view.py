@@ -56,3 +56,19 @@ def test_the_arm_occludes_the_reconstructed_heights_and_is_not_taken_for_sand():
 def test_sources_without_a_robot_hook_are_built_as_before():
     source = make_height_source(EnvConfig(), 2, robot_geometry=lambda sim: None)
     assert isinstance(source, PrivilegedHeights)
+
+
+def test_link_capsules_from_joint_angles_equal_the_mujoco_geoms():
+    from sandshape.robot import RobotConfig
+    from sandshape.robot.arm import ArmBatch
+    from sandshape.sim import SandConfig
+
+    robot = RobotConfig()
+    arm = ArmBatch(robot, SandConfig(), 1)
+    arm.place(np.array([0]), np.array([[0.10, 0.20, 0.03]]))
+    mujoco_caps = arm.link_capsules()[0]
+    pinocchio_caps = arm.kinematics.link_capsules(arm.qpos[0])
+    flipped = np.concatenate([mujoco_caps[:, 3:6], mujoco_caps[:, :3], mujoco_caps[:, 6:]], 1)
+    same = np.abs(pinocchio_caps - mujoco_caps).max(axis=1) < 1e-9
+    reversed_ = np.abs(pinocchio_caps - flipped).max(axis=1) < 1e-9
+    assert (same | reversed_).all()
