@@ -8,6 +8,13 @@ from pathlib import Path
 import typer
 
 from sandshape.commands import user_errors
+from sandshape.commands.robot_options import (
+    base_position_option,
+    base_yaw_option,
+    registration_option,
+    robot_config,
+    tool_length_option,
+)
 from sandshape.errors import ConfigError, SandshapeError
 from sandshape.robot.config import DryRunThresholds
 
@@ -57,6 +64,10 @@ def execute(
         "--min-camera-clearance-mm",
         help="Fail when links or tool come closer to the camera housing [mm].",
     ),
+    registration: Path = registration_option(),
+    base_position: str = base_position_option(),
+    base_yaw: float = base_yaw_option(),
+    tool_length: float = tool_length_option(),
 ) -> None:
     """Replay TRAJECTORY on the simulated UR5e: tracking error, torque, clearance to the walls
     and the camera, waypoints and sand metrics. Exits 1 (one error line, after the report)
@@ -77,6 +88,9 @@ def execute(
         max_tracking_mm, max_torque_pct, min_wall_clearance_mm, min_camera_clearance_mm
     )
     traj = read_trajectory(trajectory, meta)
+    if any(v is not None for v in (registration, base_position, base_yaw, tool_length)):
+        _same_placement(traj.robot, robot_config(registration, base_position, base_yaw,
+                                                 tool_length))  # fmt: skip
     target = None
     sand = SandConfig()
     if goal is not None:
@@ -175,3 +189,22 @@ def execute(
         f"{thresholds.min_camera_clearance_mm:g} mm",
         markup=False,
     )
+
+
+PLACEMENT_TOL = 1e-6
+"""Placements closer than this [m, rad] are the same."""
+
+
+def _same_placement(planned, real) -> None:
+    """ConfigError when the trajectory was planned for another base placement or tool."""
+    import numpy as np
+
+    a = np.array([*planned.base_position, planned.base_yaw, planned.tool_length])
+    b = np.array([*real.base_position, real.base_yaw, real.tool_length])
+    if np.abs(a - b).max() > PLACEMENT_TOL:
+        raise ConfigError(
+            f"the trajectory was planned for the base at {tuple(np.round(a[:3], 4))} m, yaw "
+            f"{np.degrees(a[3]):.2f} deg, tool {a[4]:.4f} m, but the arm stands at "
+            f"{tuple(np.round(b[:3], 4))} m, yaw {np.degrees(b[3]):.2f} deg, tool {b[4]:.4f} m: "
+            "re-plan with the same --registration"
+        )

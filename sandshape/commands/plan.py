@@ -22,6 +22,13 @@ from sandshape.commands import (
     robot_option,
     user_errors,
 )
+from sandshape.commands.robot_options import (
+    base_position_option,
+    base_yaw_option,
+    registration_option,
+    robot_config,
+    tool_length_option,
+)
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import GoalSet
 
@@ -87,6 +94,10 @@ def plan(
         help="Also write a UR5e joint trajectory (CSV, and JSON beside it) through the plan's "
         "waypoints (or, for another method, its simulated tool path).",
     ),
+    registration: Path = registration_option(),
+    base_position: str = base_position_option(),
+    base_yaw: float = base_yaw_option(),
+    tool_length: float = tool_length_option(),
 ) -> None:
     """Plan a goal: B-CPP's regions and waypoints, or any method simulated (--simulate)."""
     import numpy as np
@@ -107,6 +118,8 @@ def plan(
             "--simulate to run it (only bcpp plans ahead)"
         )
     point = parse_point(start) if start else None
+    # the real arm's placement (--trajectory): registration file and overrides
+    placement = robot_config(registration, base_position, base_yaw, tool_length)
     outputs = [Output("--out", out), Output("--plot", plot, kind="figure")]
     if trajectory is not None:
         outputs += [
@@ -132,14 +145,14 @@ def plan(
         coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
         _print_plan(coverage, goal, target, env, console)
         if trajectory is not None:  # before any file: an unreachable waypoint writes nothing
-            _export(origin, coverage.waypoints, paths["--trajectory"], console)
+            _export(origin, coverage.waypoints, paths["--trajectory"], console, placement)
         steps = coverage.expected_steps(env.max_delta)
         document = {**coverage.to_dict(), "expected_steps": steps}
         text = json.dumps(document, indent=1) + "\n"
         written = write_text_atomic(paths["--out"], text)
         console.print(f"waypoints written to {written}", markup=False)
     if simulate:
-        _simulate(spec.label, strategy, target, env, origin, paths, console, planned)
+        _simulate(spec.label, strategy, target, env, origin, paths, console, planned, placement)
     elif plot:
         from sandshape.viz import plot_plan
 
@@ -172,18 +185,18 @@ def _print_plan(coverage, goal: Path, target, env, console) -> None:
     )
 
 
-def _export(start, waypoints, path: Path, console) -> None:
-    """The UR5e joint trajectory through ``waypoints``; UnreachableError (one line) if one is
-    out of reach."""
+def _export(start, waypoints, path: Path, console, placement=None) -> None:
+    """The UR5e joint trajectory through ``waypoints`` for the arm placed as ``placement`` (a
+    RobotConfig); UnreachableError (one line) if one is out of reach."""
     from sandshape.robot.trajectory import export_plan
 
-    traj, meta = export_plan(start, waypoints, path)
+    traj, meta = export_plan(start, waypoints, path, placement)
     console.print(
         f"UR5e trajectory ({traj.duration:.1f} s) written to {path} and {meta}", markup=False
     )
 
 
-def _simulate(label, strategy, target, env, origin, paths, console, planned) -> None:
+def _simulate(label, strategy, target, env, origin, paths, console, planned, placement=None):
     import numpy as np
 
     from sandshape.evaluate.harness import episode_metrics, rollout
@@ -209,7 +222,7 @@ def _simulate(label, strategy, target, env, origin, paths, console, planned) -> 
     )
     if not planned:
         if "--trajectory" in paths:
-            _export(tool[0], tool[1:], paths["--trajectory"], console)
+            _export(tool[0], tool[1:], paths["--trajectory"], console, placement)
         document = {
             "method": label,
             "frame": "box corner, x = columns, y = rows, z above the floor",
