@@ -74,13 +74,11 @@ def test_trajectory_outputs_are_checked_before_any_work(tmp_path, goal):
     assert not out.exists() and not (tmp_path / "same.csv").exists()
 
 
-def test_an_unreachable_waypoint_is_one_line_and_writes_nothing(tmp_path, goal, monkeypatch):
-    from sandshape.robot import RobotConfig, trajectory
-
-    far = RobotConfig(base_position=(0.16, -0.9, 0.0))  # the box is out of the arm's reach
-    monkeypatch.setattr(trajectory, "RobotConfig", lambda: far)
+def test_an_unreachable_waypoint_is_one_line_and_writes_nothing(tmp_path, goal):
     out, traj = tmp_path / "b.json", tmp_path / "t.csv"
-    result = runner.invoke(app, ["plan", str(goal), "--out", str(out), "--trajectory", str(traj)])
+    far = ["--base-position", "0.16,-0.9,0"]  # the box is out of the arm's reach
+    args = ["plan", str(goal), "--out", str(out), "--trajectory", str(traj), *far]
+    result = runner.invoke(app, args)
     assert result.exit_code == 1 and "reach" in result.output.splitlines()[-1]
     assert "Traceback" not in result.output
     assert not out.exists() and not traj.exists()
