@@ -57,6 +57,9 @@ app.command("train")(train)
 from sandshape.commands.register import register  # noqa: E402
 
 app.command("register")(register)
+from sandshape.commands.calibrate import calibrate  # noqa: E402
+
+app.command("calibrate")(calibrate)
 
 
 def run() -> None:
