@@ -47,8 +47,8 @@ def test_a_1_degree_pitch_error_is_recovered_and_the_map_is_unbiased(tmp_path):
     np.save(tmp_path / "bed.npy", depth)
     intr, extr = write_calibration(tmp_path)  # the nominal pose: 1 deg off
     out = tmp_path / "calibration.json"
-    result = RUNNER.invoke(app, ["calibrate", str(tmp_path / "bed.npy"), "--intrinsics",
-                                 str(intr), "--extrinsics", str(extr), "--out", str(out)])  # fmt: skip
+    args = ["calibrate", str(tmp_path / "bed.npy"), "--intrinsics", str(intr)]
+    result = RUNNER.invoke(app, [*args, "--extrinsics", str(extr), "--out", str(out)])
     assert result.exit_code == 0, result.output
     fitted = json.loads(out.read_text())
     assert _angle_deg(np.array(fitted["rotation"]), true.pose.rotation) < 0.1
@@ -63,8 +63,8 @@ def test_a_1_degree_pitch_error_is_recovered_and_the_map_is_unbiased(tmp_path):
 
 def test_markers_fix_yaw_and_position():
     turn = _turned(0.8, 1)  # about the camera's y axis: a yaw-and-roll error
-    true = Camera(NOMINAL.intrinsics, Pose(NOMINAL.pose.rotation @ turn,
-                                           NOMINAL.pose.position + [0.004, -0.003, 0.002]))  # fmt: skip
+    moved = NOMINAL.pose.position + [0.004, -0.003, 0.002]
+    true = Camera(NOMINAL.intrinsics, Pose(NOMINAL.pose.rotation @ turn, moved))
     depth = _flat_bed(true)
     corners = [(0.01, 0.01, SAND.h0), (0.31, 0.01, SAND.h0), (0.16, 0.25, SAND.h0)]
     uv, _ = true.project(np.array(corners))
