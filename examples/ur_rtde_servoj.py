@@ -1,75 +1,168 @@
-"""Stream a sandshape joint trajectory to a real UR5e with ur_rtde's servoJ (an example).
+"""Stream a sandshape joint trajectory to a real UR5e with ur_rtde's servoJ, safely (an example).
 
-sandshape does not depend on ``ur_rtde`` (``pip install ur_rtde``); this script shows how the
-files of ``sandshape plan GOAL --trajectory traj.csv`` map onto its interface:
+Untried on hardware: this script was tested against a recording stand-in for ur_rtde's
+``RTDEControlInterface`` / ``RTDEReceiveInterface`` (``tests/robot/test_servoj_example.py``),
+not on a real arm. Read docs/robot.md ("First run") before using it, keep a hand on the
+emergency stop, and start with ``--speed-scale 0.25``.
+
+sandshape does not depend on ``ur_rtde`` (``pip install ur_rtde``). The files of
+``sandshape plan GOAL --trajectory traj.csv --registration registration.json`` map onto servoJ:
 
 - ``traj.csv`` has one row per ``sample_period_s`` of ``traj.json`` (0.002 s = the UR's 500 Hz
   control loop): ``t`` [s], ``q1..q6`` [rad] in the UR's joint order (base, shoulder, elbow,
   wrist 1, wrist 2, wrist 3), then velocities and accelerations. Each row's ``q1..q6`` is one
-  ``servoJ(q, speed, acceleration, dt, lookahead_time, gain)`` call with ``dt`` the sample
-  period; ``speed`` and ``acceleration`` are ignored by servoJ but must be passed.
-- The first row is at rest: move there with ``moveJ`` first, slowly.
+  ``servoJ(q, speed, acceleration, dt, lookahead_time, gain)`` call.
 - ``traj.json`` records the robot placement the plan assumed (``robot.base_position``,
-  ``robot.base_yaw``: the DH base frame in the sand box's frame, box corner on its floor) and
-  the tool (15 cm, pointing down). The real box must stand where the JSON says, or the plan must
-  be made for the real placement (``RobotConfig``). UR's controller shows poses in its Base
-  frame, which is the DH frame 0 (ROS ``base_link`` is the one turned by pi); joint angles need
-  no change.
-- Every sample is within the limits in ``traj.json`` (checked again on reading). Run
-  ``sandshape execute traj.csv --dry-run`` first: it replays the file in simulation.
+  ``robot.base_yaw``: the DH base frame, which is the controller's Base frame, in the sand
+  box's frame) and the tool. ROS ``base_link`` is the Base frame turned by pi; joint angles
+  need no change.
+- Every sample is checked again on reading against the UR5e model's limits (not the file's),
+  including the joint steps between samples. Run ``sandshape execute traj.csv --dry-run``
+  first: it replays the file in simulation and fails on tracking, torque or clearance.
+
+What this script does on the arm, in order:
+
+1. Sets the TCP (tool bottom: ``tool_length`` along the flange's z) and the payload (the tool's
+   mass, centre of mass half-way down it).
+2. Reads the arm's joints and compares them with the first sample: the largest joint distance
+   and the tool's distance are printed; beyond ``MAX_START_DISTANCE`` it refuses (another IK
+   branch or a joint a full turn away), otherwise it asks for confirmation before a slow
+   ``moveJ`` there.
+3. Streams the samples with servoJ at ``--speed-scale`` of the planned speed (each sample held
+   ``dt / speed_scale``), checking the protective and emergency stop every ``CHECK_EVERY``
+   samples: a stop ends the stream with ``servoStop``.
+4. Holds the last sample for the look-ahead time (plus a margin), so the arm arrives where the
+   plan ends instead of stopping ``LOOKAHEAD_TIME`` behind it, then ``servoStop`` and
+   ``stopScript``, also after an error or Ctrl-C.
 
 Usage (``--robot-ip`` streams to the robot; without it the script only prints what it would
 send)::
 
-    python examples/ur_rtde_servoj.py traj.csv [--robot-ip 192.168.1.10]
+    python examples/ur_rtde_servoj.py traj.csv [--robot-ip 192.168.1.10] [--speed-scale 0.25]
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 
-from sandshape.robot.trajectory import read_trajectory
+import numpy as np
+
+from sandshape.robot.config import TOOL_MASS
+from sandshape.robot.kinematics import UR5eKinematics
+from sandshape.robot.trajectory import JointTrajectory, read_trajectory
 
 LOOKAHEAD_TIME = 0.1
-"""servoJ look-ahead [s] (0.03-0.2): smooths the trajectory on the robot."""
+"""servoJ look-ahead [s] (0.03-0.2): smooths the trajectory on the robot, and lags it."""
 GAIN = 300
 """servoJ proportional gain (100-2000)."""
 MOVEJ_SPEED, MOVEJ_ACCEL = 0.2, 0.5
 """Joint speed [rad/s] and acceleration [rad/s^2] of the approach to the first sample."""
+MAX_START_DISTANCE = 1.0
+"""Refuse when a joint is farther than this [rad] from the first sample."""
+CHECK_EVERY = 25
+"""Samples between two safety-status checks (25 x 2 ms = 50 ms)."""
+SETTLE_MARGIN = 0.05
+"""Extra time [s] the last sample is held beyond the look-ahead."""
+SERVO_STOP_DECELERATION = 2.0
+"""Deceleration of ``servoStop`` [rad/s^2]."""
 
 
-def stream(path: str, robot_ip: str | None) -> None:
-    traj = read_trajectory(path)
-    dt = traj.sample_period
-    print(
-        f"{len(traj.time)} samples, {traj.duration:.2f} s at {1 / dt:.0f} Hz; "
-        f"base at {traj.robot.base_position} m, yaw {traj.robot.base_yaw:.4f} rad (box frame)"
-    )
-    if robot_ip is None:
-        for q in traj.position[:3]:
-            print("servoJ(" + ", ".join(f"{v:.6f}" for v in q) + f"; dt={dt})")
-        print("... (pass --robot-ip to stream)")
-        return
-    import rtde_control  # ur_rtde, only needed here
+class StoppedError(RuntimeError):
+    """The arm entered a protective or emergency stop while streaming."""
 
-    control = rtde_control.RTDEControlInterface(robot_ip)
+
+def start_distance(traj: JointTrajectory, q_now: np.ndarray) -> tuple[float, float]:
+    """Largest joint distance [rad] and tool distance [m] from ``q_now`` to the first sample."""
+    kin = UR5eKinematics(traj.robot)
+    joint = float(np.abs(np.asarray(q_now) - traj.position[0]).max())
+    tool = float(np.linalg.norm(kin.tool_position(q_now) - kin.tool_position(traj.position[0])))
+    return joint, tool
+
+
+def _stopped(receive) -> bool:
+    return bool(receive.isProtectiveStopped() or receive.isEmergencyStopped())
+
+
+def stream_to_arm(traj: JointTrajectory, control, receive, speed_scale: float = 1.0,
+                  confirm=input, log=print) -> int:  # fmt: skip
+    """Run ``traj`` on the arm behind ``control`` / ``receive`` (ur_rtde interfaces); returns
+    the number of samples sent. Raises ``StoppedError`` on a protective or emergency stop,
+    ``RuntimeError`` when the start is refused or not confirmed."""
+    if not 0 < speed_scale <= 1:
+        raise ValueError(f"speed_scale must lie in (0, 1], got {speed_scale}")
+    length = traj.robot.tool_length
+    control.setTcp([0.0, 0.0, length, 0.0, 0.0, 0.0])
+    control.setPayload(TOOL_MASS, [0.0, 0.0, length / 2])
+    joint, tool = start_distance(traj, np.asarray(receive.getActualQ()))
+    log(f"first sample: {joint:.3f} rad (largest joint) and {tool * 1000:.0f} mm (tool) away")
+    if joint > MAX_START_DISTANCE:
+        raise RuntimeError(
+            f"a joint is {joint:.2f} rad from the first sample (> {MAX_START_DISTANCE} rad): "
+            "another IK branch or a full turn; jog the arm near the plan's start first"
+        )
+    if confirm(f"moveJ there at {MOVEJ_SPEED} rad/s? [y/N] ").strip().lower() != "y":
+        raise RuntimeError("not confirmed: nothing moved")
+    sent = 0
     try:
         control.moveJ(traj.position[0].tolist(), MOVEJ_SPEED, MOVEJ_ACCEL)
-        for q in traj.position:
+        dt = traj.sample_period / speed_scale
+        for k, q in enumerate(traj.position):
+            if k % CHECK_EVERY == 0 and _stopped(receive):
+                raise StoppedError(f"protective or emergency stop at sample {k}")
             start = control.initPeriod()
             control.servoJ(q.tolist(), 0.0, 0.0, dt, LOOKAHEAD_TIME, GAIN)
             control.waitPeriod(start)
-        control.servoStop()
+            sent += 1
+        # servoJ lags by the look-ahead: hold the last sample until the arm is there
+        last = traj.position[-1].tolist()
+        for _ in range(int(np.ceil((LOOKAHEAD_TIME + SETTLE_MARGIN) / dt))):
+            start = control.initPeriod()
+            control.servoJ(last, 0.0, 0.0, dt, LOOKAHEAD_TIME, GAIN)
+            control.waitPeriod(start)
+        if _stopped(receive):
+            raise StoppedError("protective or emergency stop at the end")
+        final = float(np.abs(np.asarray(receive.getActualQ()) - traj.position[-1]).max())
+        log(f"done: {sent} samples; last joint error {final:.4f} rad")
     finally:
+        control.servoStop(SERVO_STOP_DECELERATION)
         control.stopScript()
+    return sent
+
+
+def stream(path: str, robot_ip: str | None, speed_scale: float) -> None:
+    traj = read_trajectory(path)
+    dt = traj.sample_period
+    print(
+        f"{len(traj.time)} samples, {traj.duration / speed_scale:.2f} s at {1 / dt:.0f} Hz "
+        f"(speed x{speed_scale:g}); base at {traj.robot.base_position} m, yaw "
+        f"{traj.robot.base_yaw:.4f} rad (box frame)"
+    )
+    if robot_ip is None:
+        for q in traj.position[:3]:
+            print("servoJ(" + ", ".join(f"{v:.6f}" for v in q) + f"; dt={dt / speed_scale})")
+        print("... (pass --robot-ip to stream)")
+        return
+    import rtde_control  # ur_rtde, only needed here
+    import rtde_receive
+
+    control = rtde_control.RTDEControlInterface(robot_ip)
+    receive = rtde_receive.RTDEReceiveInterface(robot_ip)
+    started = time.monotonic()
+    stream_to_arm(traj, control, receive, speed_scale)
+    print(f"streamed in {time.monotonic() - started:.1f} s")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("trajectory", help="traj.csv written by sandshape (traj.json beside it)")
     parser.add_argument("--robot-ip", default=None, help="stream to this UR5e (ur_rtde)")
+    parser.add_argument(
+        "--speed-scale", type=float, default=0.25,
+        help="fraction of the planned speed (default 0.25: a first run; 1 = as planned)",
+    )  # fmt: skip
     args = parser.parse_args()
-    stream(args.trajectory, args.robot_ip)
+    stream(args.trajectory, args.robot_ip, args.speed_scale)
 
 
 if __name__ == "__main__":
