@@ -46,88 +46,14 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
-from sandshape.robot.config import TOOL_MASS
-from sandshape.robot.kinematics import UR5eKinematics
-from sandshape.robot.trajectory import JointTrajectory, read_trajectory
-
-LOOKAHEAD_TIME = 0.1
-"""servoJ look-ahead [s] (0.03-0.2): smooths the trajectory on the robot, and lags it."""
-GAIN = 300
-"""servoJ proportional gain (100-2000)."""
-MOVEJ_SPEED, MOVEJ_ACCEL = 0.2, 0.5
-"""Joint speed [rad/s] and acceleration [rad/s^2] of the approach to the first sample."""
-MAX_START_DISTANCE = 1.0
-"""Refuse when a joint is farther than this [rad] from the first sample."""
-CHECK_EVERY = 25
-"""Samples between two safety-status checks (25 x 2 ms = 50 ms)."""
-SETTLE_MARGIN = 0.05
-"""Extra time [s] the last sample is held beyond the look-ahead."""
-SERVO_STOP_DECELERATION = 2.0
-"""Deceleration of ``servoStop`` [rad/s^2]."""
-
-
-class StoppedError(RuntimeError):
-    """The arm entered a protective or emergency stop while streaming."""
-
-
-def start_distance(traj: JointTrajectory, q_now: np.ndarray) -> tuple[float, float]:
-    """Largest joint distance [rad] and tool distance [m] from ``q_now`` to the first sample."""
-    kin = UR5eKinematics(traj.robot)
-    joint = float(np.abs(np.asarray(q_now) - traj.position[0]).max())
-    tool = float(np.linalg.norm(kin.tool_position(q_now) - kin.tool_position(traj.position[0])))
-    return joint, tool
-
-
-def _stopped(receive) -> bool:
-    return bool(receive.isProtectiveStopped() or receive.isEmergencyStopped())
-
-
-def stream_to_arm(traj: JointTrajectory, control, receive, speed_scale: float = 1.0,
-                  confirm=input, log=print) -> int:  # fmt: skip
-    """Run ``traj`` on the arm behind ``control`` / ``receive`` (ur_rtde interfaces); returns
-    the number of samples sent. Raises ``StoppedError`` on a protective or emergency stop,
-    ``RuntimeError`` when the start is refused or not confirmed."""
-    if not 0 < speed_scale <= 1:
-        raise ValueError(f"speed_scale must lie in (0, 1], got {speed_scale}")
-    length = traj.robot.tool_length
-    control.setTcp([0.0, 0.0, length, 0.0, 0.0, 0.0])
-    control.setPayload(TOOL_MASS, [0.0, 0.0, length / 2])
-    joint, tool = start_distance(traj, np.asarray(receive.getActualQ()))
-    log(f"first sample: {joint:.3f} rad (largest joint) and {tool * 1000:.0f} mm (tool) away")
-    if joint > MAX_START_DISTANCE:
-        raise RuntimeError(
-            f"a joint is {joint:.2f} rad from the first sample (> {MAX_START_DISTANCE} rad): "
-            "another IK branch or a full turn; jog the arm near the plan's start first"
-        )
-    if confirm(f"moveJ there at {MOVEJ_SPEED} rad/s? [y/N] ").strip().lower() != "y":
-        raise RuntimeError("not confirmed: nothing moved")
-    sent = 0
-    try:
-        control.moveJ(traj.position[0].tolist(), MOVEJ_SPEED, MOVEJ_ACCEL)
-        dt = traj.sample_period / speed_scale
-        for k, q in enumerate(traj.position):
-            if k % CHECK_EVERY == 0 and _stopped(receive):
-                raise StoppedError(f"protective or emergency stop at sample {k}")
-            start = control.initPeriod()
-            control.servoJ(q.tolist(), 0.0, 0.0, dt, LOOKAHEAD_TIME, GAIN)
-            control.waitPeriod(start)
-            sent += 1
-        # servoJ lags by the look-ahead: hold the last sample until the arm is there
-        last = traj.position[-1].tolist()
-        for _ in range(int(np.ceil((LOOKAHEAD_TIME + SETTLE_MARGIN) / dt))):
-            start = control.initPeriod()
-            control.servoJ(last, 0.0, 0.0, dt, LOOKAHEAD_TIME, GAIN)
-            control.waitPeriod(start)
-        if _stopped(receive):
-            raise StoppedError("protective or emergency stop at the end")
-        final = float(np.abs(np.asarray(receive.getActualQ()) - traj.position[-1]).max())
-        log(f"done: {sent} samples; last joint error {final:.4f} rad")
-    finally:
-        control.servoStop(SERVO_STOP_DECELERATION)
-        control.stopScript()
-    return sent
+from sandshape.robot.hardware import (  # noqa: F401 (the safety settings, shown to readers)
+    CHECK_EVERY,
+    LOOKAHEAD_TIME,
+    MAX_START_DISTANCE,
+    StoppedError,
+    stream_to_arm,
+)
+from sandshape.robot.trajectory import read_trajectory
 
 
 def stream(path: str, robot_ip: str | None, speed_scale: float) -> None:

@@ -60,6 +60,9 @@ app.command("register")(register)
 from sandshape.commands.calibrate import calibrate  # noqa: E402
 
 app.command("calibrate")(calibrate)
+from sandshape.commands.run import run as run_command  # noqa: E402
+
+app.command("run")(run_command)
 
 
 def run() -> None:

@@ -101,6 +101,29 @@ def _clearance(model, data, arm: np.ndarray, obstacles: dict, out: dict) -> None
                 out[name] = min(out[name], distance)
 
 
+def track(arm: ArmBatch, sim: SandSim, traj: JointTrajectory, on_tick=None):
+    """Follow ``traj``'s samples with arm 0 of ``arm`` from where it stands (one physics step
+    per sample), the tool driving ``sim`` at every control tick; ``on_tick()`` is called after
+    each tick. Returns the tool positions ``(N, 3)`` [m] (the first: before any step) and the
+    ``(T,)`` immersed flag per tick."""
+    n = len(traj.time)
+    substeps = round(1.0 / (arm.robot.control_rate * traj.sample_period))
+    tool = np.empty((n, 3))
+    tool[0] = arm.tool_position[0]
+    in_sand = []
+    for k in range(1, n):
+        arm.track_joints(
+            traj.position[k : k + 1], traj.velocity[k : k + 1], traj.acceleration[k : k + 1]
+        )
+        tool[k] = arm.tool_position[0]
+        if k % substeps == 0 or k == n - 1:
+            sim.step(tool[k : k + 1])
+            in_sand.append(bool(sim.immersed()[0]))
+            if on_tick is not None:
+                on_tick()
+    return tool, np.asarray(in_sand, dtype=bool)
+
+
 def replay(
     traj: JointTrajectory,
     sand: SandConfig | None = None,
@@ -119,20 +142,11 @@ def replay(
     sim.reset(heights)
     arm.set_joints(np.array([0]), traj.position[:1])
     sim.step(arm.tool_position)
-    n = len(traj.time)
-    tool = np.empty((n, 3))
-    tool[0] = arm.tool_position[0]
     _clearance(arm.model, arm.data, geoms, obstacles, clearance)
-    in_sand = []
-    for k in range(1, n):
-        arm.track_joints(
-            traj.position[k : k + 1], traj.velocity[k : k + 1], traj.acceleration[k : k + 1]
-        )
-        tool[k] = arm.tool_position[0]
-        if k % robot.substeps == 0 or k == n - 1:
-            sim.step(tool[k : k + 1])
-            in_sand.append(bool(sim.immersed()[0]))
-            _clearance(arm.model, arm.data, geoms, obstacles, clearance)
+    tool, in_sand = track(
+        arm, sim, traj, lambda: _clearance(arm.model, arm.data, geoms, obstacles, clearance)
+    )
+    n = len(traj.time)
     kin = arm.kinematics
     planned = np.array([kin.tool_position(q) for q in traj.position])
     at = np.clip(np.rint(traj.waypoint_times / traj.sample_period).astype(int), 0, n - 1)
@@ -142,7 +156,7 @@ def replay(
         planned,
         waypoint_error,
         sim.heights[0].copy(),
-        np.asarray(in_sand, dtype=bool),
+        in_sand,
         bool(arm.saturated[0]),
         bool(arm.at_limit[0]),
         arm.peak_torque[0].copy(),

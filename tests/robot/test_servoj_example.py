@@ -81,7 +81,7 @@ def test_a_far_start_is_refused_and_an_unconfirmed_one_moves_nothing(traj):
     far = FakeArm(traj.position[0] + [0.0, 0.0, 0.0, 0.0, 0.0, 2 * np.pi])
     with pytest.raises(RuntimeError, match="full turn"):
         ex.stream_to_arm(traj, far, far, confirm=lambda q: "y", log=lambda m: None)
-    near = FakeArm(traj.position[0])
+    near = FakeArm(traj.position[0] + 0.05)
     with pytest.raises(RuntimeError, match="not confirmed"):
         ex.stream_to_arm(traj, near, near, confirm=lambda q: "", log=lambda m: None)
     assert "moveJ" not in far.names() + near.names()
