@@ -56,9 +56,6 @@ def calibrate(
     (yaw and position); prints the residuals and writes a calibration file."""
     import math
 
-    import numpy as np
-
-    from sandshape.commands.perceive import _average
     from sandshape.commands.robot_options import numbers
     from sandshape.perception.calibrate import (
         CalibrationError,
@@ -66,24 +63,17 @@ def calibrate(
         write_calibration,
     )
     from sandshape.perception.calibrate import calibrate as fit
-    from sandshape.perception.io import PerceptionInputError, read_depth, read_intrinsics, read_pose
+    from sandshape.perception.io import read_depth_frames, read_intrinsics, read_pose
     from sandshape.sim import SandConfig
 
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
     k = read_intrinsics(intrinsics, rectified)
     nominal = read_pose(extrinsics)
-    frames = [read_depth(path, depth_scale) for path in depth]
-    for path, frame in zip(depth, frames, strict=True):
-        if frame.shape != (k.height, k.width):
-            raise PerceptionInputError(
-                f"{path}: image is {frame.shape[1]} x {frame.shape[0]} px but the intrinsics "
-                f"say {k.width} x {k.height}"
-            )
     marks = []
     for text in marker or ():
         u, v, x, y, z = numbers("--marker", text, 5)
         marks.append(Marker(u, v, (x, y, z)))
-    result = fit(_average(np.stack(frames)), k, nominal, sand, marks)
+    result = fit(read_depth_frames(depth, k, depth_scale), k, nominal, sand, marks)
     x, y, z = result.pose.position
     axis = result.pose.rotation[:, 2]
     pitch = math.degrees(math.asin(-axis[2]))

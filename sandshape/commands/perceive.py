@@ -87,7 +87,7 @@ def perceive(
     from sandshape.perception import Binning, Camera, Fill, Occluders, Reconstructor
     from sandshape.perception.io import (
         PerceptionInputError,
-        read_depth,
+        read_depth_frames,
         read_intrinsics,
         read_pose,
     )
@@ -105,16 +105,7 @@ def perceive(
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
     camera = Camera(read_intrinsics(intrinsics, rectified), read_pose(extrinsics), near, far)
     k = camera.intrinsics
-    frames = []
-    for path in depth:
-        frame = read_depth(path, depth_scale)
-        if frame.shape != (k.height, k.width):
-            raise PerceptionInputError(
-                f"{path}: image is {frame.shape[1]} x {frame.shape[0]} px but the intrinsics "
-                f"say {k.width} x {k.height}"
-            )
-        frames.append(frame)
-    image = _average(np.stack(frames))
+    image = read_depth_frames(depth, k, depth_scale)
     depth = depth[0]
     if k.distortion:
         typer.echo(
@@ -159,17 +150,6 @@ def _triple(flag: str, text: str) -> tuple[float, float, float]:
     from sandshape.commands.robot_options import numbers
 
     return numbers(flag, text, 3)  # type: ignore[return-value]
-
-
-def _average(frames):
-    """Per-pixel mean of the frames that returned a depth (NaN where none did)."""
-    import warnings
-
-    import numpy as np
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels stay NaN
-        return np.nanmean(frames, axis=0).astype(np.float32)
 
 
 def _arm(joints, tool_size, registration, base_position, base_yaw, tool_length):

@@ -104,6 +104,27 @@ def read_depth(path: Path | str, depth_scale: float = PNG_DEPTH_SCALE) -> np.nda
     return depth
 
 
+def read_depth_frames(paths, intrinsics, depth_scale: float = PNG_DEPTH_SCALE) -> np.ndarray:
+    """The per-pixel mean of depth images ``paths`` of a still scene (pixels that returned in
+    no frame stay NaN), each checked against the size of ``intrinsics``."""
+    import warnings
+
+    frames = []
+    for path in paths:
+        frame = read_depth(path, depth_scale)
+        if frame.shape != (intrinsics.height, intrinsics.width):
+            raise PerceptionInputError(
+                f"{path}: image is {frame.shape[1]} x {frame.shape[0]} px but the intrinsics "
+                f"say {intrinsics.width} x {intrinsics.height}"
+            )
+        frames.append(frame)
+    if not frames:
+        raise PerceptionInputError("no depth image given")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN pixels stay NaN
+        return np.nanmean(np.stack(frames), axis=0).astype(np.float32)
+
+
 def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PNG_DEPTH_SCALE):
     """Write a depth image ``(h, w)`` [m] as a 16-bit PNG (NaN -> 0); returns the path."""
     import imageio.v3 as iio

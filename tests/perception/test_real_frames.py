@@ -141,3 +141,25 @@ def test_perceive_masks_the_arm_from_its_joint_angles(tmp_path):
     result, out = perceive(tmp_path, tmp_path / "depth.npy", intr, extr, "--joints", joints)
     assert result.exit_code == 0, result.output
     assert np.abs(np.load(out) - expected).max() < 1e-9
+
+
+def test_perceive_averages_several_frames(tmp_path):
+    from test_perceive import perceive, write_calibration
+
+    heights = pit(0.012)
+    clean = DepthRenderer(CAMERA, SAND, window=False).render(heights)
+    noise = NoiseConfig(depth_sigma_coeff=0.01, flying_prob=0.0)
+    paths = []
+    for frame in range(4):
+        noisy = apply_depth_noise(clean, noise, np.array([5], dtype=np.uint64), np.array([frame]))
+        paths.append(tmp_path / f"frame{frame}.npy")
+        np.save(paths[-1], noisy[0])
+    intr, extr = write_calibration(tmp_path)
+    expected = Reconstructor(CAMERA, SAND)(clean).heights[0]
+    errors = []
+    for frames in (paths[:1], paths):
+        # further frames follow the options as more DEPTH arguments
+        result, out = perceive(tmp_path, frames[0], intr, extr, *map(str, frames[1:]))
+        assert result.exit_code == 0, result.output
+        errors.append(np.abs(np.load(out) - expected).mean())
+    assert errors[1] < 0.7 * errors[0]  # four frames: about half the noise of one
