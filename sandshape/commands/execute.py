@@ -41,6 +41,7 @@ def execute(
     extrinsics: Path = typer.Option(
         None,
         "--extrinsics",
+        "--calibration",
         help="Camera pose in the box frame (JSON, or a calibration file): where the camera "
         "housing stands; default the default camera.",
     ),
