@@ -107,7 +107,11 @@ def run(
         if robot_ip is None or pose is None:
             raise ConfigError("--robot ur5e needs --robot-ip and the camera's --extrinsics")
         eye = RealSenseCamera(pose, bag=None if bag is None else str(bag))
-        arm = UrRtdeRobot(robot_ip, placement, speed_scale)
+        try:
+            arm = UrRtdeRobot(robot_ip, placement, speed_scale)
+        except BaseException:
+            eye.close()  # the camera's pipeline runs: stop it
+            raise
     lines = []
 
     def record(entry: dict) -> None:

@@ -61,3 +61,20 @@ def test_run_stops_at_max_steps_and_refuses_a_half_real_cell(tmp_path):
     assert mixed.exit_code == 1 and "simulated camera" in mixed.output
     real = RUNNER.invoke(app, [*base, "--robot", "ur5e"])
     assert real.exit_code == 1 and "--robot-ip" in real.output
+
+
+def test_missing_hardware_packages_are_one_line(tmp_path):
+    # the adapters import their packages only when built: a missing one is one error line
+    camera = tmp_path / "camera.json"
+    camera.write_text(json.dumps({"position": [0.16, 0.42, 0.43], "look_at": [0.16, 0.16, 0.06]}))
+    path = default_goal_set_path("test")
+    args = ["run", str(path), "--index", str(INDEX), "--robot", "ur5e", "--robot-ip", "10.0.0.9",
+            "--calibration", str(camera), "--out", str(tmp_path / "run.json")]  # fmt: skip
+    try:
+        import pyrealsense2  # noqa: F401
+    except ImportError:
+        result = RUNNER.invoke(app, args)
+        assert result.exit_code == 1 and "pyrealsense2" in result.output
+        assert "Traceback" not in result.output and not (tmp_path / "run.json").exists()
+    else:
+        pytest.skip("pyrealsense2 is installed: the adapter would look for a camera")
