@@ -223,3 +223,13 @@ class DryRunThresholds:
     max_torque_pct: float = 80.0
     min_wall_clearance_mm: float = 2.0
     min_camera_clearance_mm: float = 50.0
+
+    def __post_init__(self) -> None:
+        values = [getattr(self, name) for name in self.__dataclass_fields__]
+        if not all(math.isfinite(v) for v in values):
+            raise ConfigError(f"dry-run thresholds must be finite numbers, got {values}")
+        if not (self.max_tracking_mm > 0 and 0 < self.max_torque_pct <= 100):
+            raise ConfigError(
+                "--max-tracking-mm must be > 0 and --max-torque-pct in (0, 100], got "
+                f"{self.max_tracking_mm:g} and {self.max_torque_pct:g}"
+            )
