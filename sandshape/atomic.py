@@ -8,8 +8,11 @@ part-way leaves the old file (if any) byte for byte as it was and no stray tempo
 Commands call ``prepare_outputs`` before any work starts: it resolves every output to its real
 path (symlinks followed), refuses one that is an input or another output of the same command,
 one under a regular file, in a read-only folder, a directory where a file is wanted, or a
-suffix whose format cannot be written. Missing folders are created at write time (and only
-then), with ``created_folders`` telling the command which ones to announce.
+suffix whose format cannot be written. ``created_folders`` then creates the missing folders,
+also before the work (a folder that cannot be made fails there), and an error or interrupt
+later removes them again (:func:`discard_created_folders`). Inside ``all_or_none()`` every
+write is staged and the files are renamed into place together when the block ends, so a
+command that fails at its last output leaves none of its outputs behind.
 
 Examples
 --------
@@ -67,6 +70,45 @@ def _mode_for(target: Path) -> int:
         return 0o666 & ~mask
 
 
+#: Open ``all_or_none`` blocks: each collects (temporary file, target) pairs to rename at the end.
+_STAGED: list[list[tuple[str, Path]]] = []
+
+#: Folders ``created_folders`` made, so that a failed command can remove them again.
+_MADE: list[Path] = []
+
+
+@contextlib.contextmanager
+def all_or_none() -> Iterator[None]:
+    """Write every file of the block, or none: ``atomic_write`` only stages them meanwhile.
+
+    When the block ends normally, every staged file is renamed over its target; when it raises
+    (an unwritable last output, Ctrl-C), every temporary file is removed and no target changes.
+    A nested block joins the outer one.
+    """
+    if _STAGED:
+        yield
+        return
+    staged: list[tuple[str, Path]] = []
+    _STAGED.append(staged)
+    try:
+        yield
+    except BaseException:
+        for temp, _ in staged:
+            with contextlib.suppress(OSError):
+                os.unlink(temp)
+        raise
+    finally:
+        _STAGED.pop()
+    for i, (temp, target) in enumerate(staged):
+        try:
+            os.replace(temp, target)
+        except OSError as err:
+            for rest, _ in staged[i:]:
+                with contextlib.suppress(OSError):
+                    os.unlink(rest)
+            raise OutputError(f"cannot write {target}: {err.strerror or err}") from None
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | Path, mode: str = "wb", **open_kwargs: Any) -> Iterator[IO]:
     """Open a temporary file next to ``path``; on success rename it over ``path``.
@@ -109,7 +151,10 @@ def atomic_write(path: str | Path, mode: str = "wb", **open_kwargs: Any) -> Iter
             handle.flush()
             os.fsync(handle.fileno())
         os.chmod(temp, _mode_for(target))
-        os.replace(temp, target)
+        if _STAGED:  # renamed with the rest of its all_or_none block
+            _STAGED[-1].append((temp, target))
+        else:
+            os.replace(temp, target)
         temp = None
     except OutputError:
         raise
@@ -276,10 +321,54 @@ def prepare_outputs(
 def created_folders(
     paths: Sequence[Path | None], folders: Sequence[Path | None] = ()
 ) -> list[Path]:
-    """Folders that writing ``paths`` (files) and ``folders`` will create, outermost first."""
+    """Create, now, the folders that writing ``paths`` (files) and ``folders`` needs.
+
+    Called right after :func:`prepare_outputs`, before the work: a folder that cannot be made
+    (``/proc/new/x.csv``) fails here, and none of the others is left behind.
+
+    Returns
+    -------
+    list of Path
+        The folders made, outermost first (for the command to announce).
+
+    Raises
+    ------
+    OutputError
+        A folder that cannot be created.
+    """
     missing: list[Path] = []
     for folder in [p.parent for p in paths if p is not None] + [f for f in folders if f]:
         for candidate in reversed((folder, *folder.parents)):
             if not candidate.exists() and candidate not in missing:
                 missing.append(candidate)
-    return missing
+    made: list[Path] = []
+    for folder in missing:
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as err:
+            _remove_empty(made)
+            raise OutputError(
+                f"cannot create folder {folder}: {err.strerror or err}; nothing was written"
+            ) from None
+        made.append(folder)
+    _MADE.extend(made)
+    return made
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    for folder in reversed(folders):
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only when still empty
+
+
+def keep_created_folders() -> None:
+    """Forget the folders ``created_folders`` made: the command succeeded."""
+    _MADE.clear()
+
+
+def discard_created_folders() -> None:
+    """Remove the (still empty) folders ``created_folders`` made: the command failed."""
+    _remove_empty(list(_MADE))
+    _MADE.clear()

@@ -15,3 +15,12 @@ class ConfigError(SandshapeError, ValueError):
 
 class OutputError(SandshapeError, OSError):
     """An output cannot be written where asked (collision, bad folder, full disk, ...)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM raised as an exception, so that it unwinds and cleans up as Ctrl-C does."""
+
+
+def raise_terminated(signum, frame) -> None:
+    """A SIGTERM handler: raise :class:`Terminated` in the main thread."""
+    raise Terminated

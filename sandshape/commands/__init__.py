@@ -2,24 +2,30 @@
 
 Exit codes of every command: 0 success, 1 an error the user can fix (one ``error: ...`` line on
 stderr), 2 a usage error (Typer: unknown flag, bad value), 130 interrupted by Ctrl-C (nothing
-half-written). ``goals check`` adds 3 for "the file loads but some goals break the rules".
+half-written), 143 stopped by SIGTERM (likewise). ``goals check`` adds 3 for "the file loads
+but some goals break the rules".
 """
 
 from __future__ import annotations
 
 import functools
+import signal
+import threading
 import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 import typer
 
-from sandshape.errors import SandshapeError
+from sandshape.errors import SandshapeError, Terminated, raise_terminated
 
 F = TypeVar("F", bound=Callable)
 
 #: Exit code of a command stopped by Ctrl-C (128 + SIGINT, as shells report it).
 EXIT_INTERRUPTED = 130
+
+#: Exit code of a command stopped by SIGTERM (128 + 15).
+EXIT_TERMINATED = 143
 
 #: Exit code of an error the user can fix.
 EXIT_ERROR = 1
@@ -33,23 +39,42 @@ def user_errors(command: F) -> F:
     """Run a command so users see one line per problem, never a traceback.
 
     ``SandshapeError`` and ``OSError`` (missing file, full disk, no permission) become
-    ``error: ...`` and exit 1; Ctrl-C becomes ``interrupted`` and exit 130; Python warnings
-    print as one ``warning: ...`` line each, without source lines.
+    ``error: ...`` and exit 1; Ctrl-C becomes ``interrupted`` and exit 130, SIGTERM
+    ``terminated`` and exit 143 (both unwind, so outputs stay whole or absent and worker
+    processes are stopped); Python warnings print as one ``warning: ...`` line each, without
+    source lines.
     """
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
+        from sandshape import atomic
+
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, raise_terminated) if main else None
+        done = False
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("default")
                 warnings.showwarning = _one_line_warning
-                return command(*args, **kwargs)
+                value = command(*args, **kwargs)
+            done = True
+            return value
         except (SandshapeError, OSError) as err:
             typer.echo(f"error: {err}", err=True)
             raise typer.Exit(code=EXIT_ERROR) from None
+        except Terminated:
+            typer.echo("terminated (nothing half-written)", err=True)
+            raise typer.Exit(code=EXIT_TERMINATED) from None
         except KeyboardInterrupt:
             typer.echo("interrupted (nothing half-written)", err=True)
             raise typer.Exit(code=EXIT_INTERRUPTED) from None
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+            if done:
+                atomic.keep_created_folders()
+            else:  # folders made up front for outputs that never came
+                atomic.discard_created_folders()
 
     return wrapper  # type: ignore[return-value]
 
@@ -110,6 +135,17 @@ def goal_box_configs(path, goals):
             f"(detail: {err})"
         ) from None
     return sand, env
+
+
+def method_files(specs) -> dict[str, Any]:
+    """The files methods read (``rl:policy.safetensors``), by flag, as inputs for
+    ``prepare_outputs``: an output must never overwrite a policy."""
+    return {
+        f"--method {spec.label}": value
+        for spec in specs
+        for key, value in spec.options
+        if key == "path"
+    }
 
 
 def report_created(folders) -> None:

@@ -9,6 +9,7 @@ import typer
 from sandshape.commands import (
     goal_box_configs,
     height_source_option,
+    method_files,
     report_created,
     robot_option,
     user_errors,
@@ -56,7 +57,7 @@ def evaluate(
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
     from rich.console import Console
 
-    from sandshape.atomic import Output, created_folders, prepare_outputs
+    from sandshape.atomic import Output, all_or_none, created_folders, prepare_outputs
     from sandshape.env.config import EnvConfig
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
@@ -87,7 +88,7 @@ def evaluate(
             Output("--csv", csv_path),
             Output("--plots", plots, kind="folder", members=("metrics.png", "episode_*.png")),
         ],
-        {"--goals": goals_path},
+        {"--goals": goals_path, **method_files(names)},
     )
     new_folders = created_folders([paths.get("--json"), paths.get("--csv")], [paths.get("--plots")])
     goal_set = load_goal_set(goals_path)
@@ -96,13 +97,16 @@ def evaluate(
     result = run_evaluation(names, goal_set, config, env_config, progress=progress)
     console = Console()
     report.print_report(result, console)
-    if json_path:
-        written = report.write_json(result, paths["--json"])
-        console.print(f"JSON written to {written}", markup=False)
-    if csv_path:
-        console.print(f"CSV written to {report.write_csv(result, paths['--csv'])}", markup=False)
-    if plots:
-        bars = report.plot_metrics(result, paths["--plots"] / "metrics.png")
-        report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
-        console.print(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)", markup=False)
+    said = []
+    with all_or_none():  # every output, or none of them
+        if json_path:
+            said.append(f"JSON written to {report.write_json(result, paths['--json'])}")
+        if csv_path:
+            said.append(f"CSV written to {report.write_csv(result, paths['--csv'])}")
+        if plots:
+            bars = report.plot_metrics(result, paths["--plots"] / "metrics.png")
+            report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
+            said.append(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)")
+    for line in said:
+        console.print(line, markup=False)
     report_created(new_folders)

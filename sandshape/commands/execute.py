@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import report_created, user_errors
 from sandshape.errors import ConfigError
 
 
@@ -34,12 +34,30 @@ def execute(
             "examples/ur_rtde_servoj.py for streaming the CSV to a UR with ur_rtde)"
         )
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
+    from sandshape.atomic import (
+        Output,
+        all_or_none,
+        created_folders,
+        prepare_outputs,
+        write_text_atomic,
+    )
     from sandshape.robot.replay import replay
     from sandshape.robot.trajectory import read_trajectory
     from sandshape.sim.config import SandConfig
 
+    # Every output is checked, and its folders made, before the replay; inputs are only read.
+    paths = prepare_outputs(
+        [Output("--out", out, suffixes=(".json",)), Output("--plot", plot, kind="figure")],
+        {
+            "TRAJECTORY": trajectory,
+            "--json": meta if meta is not None else trajectory.with_suffix(".json"),
+            "--goal": goal,
+        },
+    )
+    new_folders = created_folders([paths.get("--out"), paths.get("--plot")])
     traj = read_trajectory(trajectory, meta)
     target = None
     sand = SandConfig()
@@ -72,7 +90,7 @@ def execute(
             execution_ticks=ticks,
             execution_s=ticks * tick,
         )
-    table = Table(title=f"dry run of {trajectory.name} on the simulated UR5e")
+    table = Table(title=escape(f"dry run of {trajectory.name} on the simulated UR5e"))
     table.add_column("quantity")
     table.add_column("value", justify="right")
     rows = [
@@ -93,17 +111,21 @@ def execute(
         ]
     for name, value in rows:
         table.add_row(name, value)
-    Console().print(table)
-    if plot is not None:
-        from sandshape.viz import plot_height_maps
+    console = Console()
+    console.print(table)
+    with all_or_none():  # the plot and the report, or neither
+        if plot is not None:
+            from sandshape.viz import plot_height_maps
 
-        maps, titles = [result.heights], ["after the dry run"]
-        if target is not None:
-            maps += [target.heights, result.heights - target.heights]
-            titles += ["goal", "after − goal"]
-        plot_height_maps(maps, titles, plot, config=sand)
-        Console().print(f"height maps written to {plot}")
+            maps, titles = [result.heights], ["after the dry run"]
+            if target is not None:
+                maps += [target.heights, result.heights - target.heights]
+                titles += ["goal", "after − goal"]
+            plot_height_maps(maps, titles, paths["--plot"], config=sand)
+        if out is not None:
+            write_text_atomic(paths["--out"], json.dumps(report, indent=1) + "\n")
+    if plot is not None:
+        console.print(f"height maps written to {paths['--plot']}", markup=False)
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=1) + "\n")
-        Console().print(f"report written to {out}")
+        console.print(f"report written to {paths['--out']}", markup=False)
+    report_created(new_folders)

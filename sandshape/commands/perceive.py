@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import report_created, user_errors
 
 
 @user_errors
@@ -48,6 +48,7 @@ def perceive(
     """Rebuild the sand's height map from one depth image of a camera beside the box."""
     import numpy as np
 
+    from sandshape.atomic import Output, all_or_none, atomic_write, created_folders, prepare_outputs
     from sandshape.errors import ConfigError
     from sandshape.perception import Binning, Camera, Fill, Occluders, Reconstructor
     from sandshape.perception.io import (
@@ -58,8 +59,12 @@ def perceive(
     )
     from sandshape.sim import SandConfig
 
-    if out.suffix != ".npy":
-        raise ConfigError(f"--out must be a .npy file, got {out}")
+    # Every output is checked, and its folders made, before the work; inputs are only read.
+    paths = prepare_outputs(
+        [Output("--out", out, suffixes=(".npy",)), Output("--plot", plot, kind="figure")],
+        {"DEPTH": depth, "--intrinsics": intrinsics, "--extrinsics": extrinsics},
+    )
+    new_folders = created_folders([paths.get("--out"), paths.get("--plot")])
     try:
         bin_mode, fill_mode = Binning(binning), Fill(fill)
     except ValueError:
@@ -80,6 +85,8 @@ def perceive(
     robot = None
     if tool is not None:
         pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
+        if not min(size) > 0:
+            raise ConfigError(f"--tool-size must be three sizes > 0 m, got {tool_size!r}")
         robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
     if not edge_filter >= 0:
         raise ConfigError(f"--edge-filter must be >= 0 m, got {edge_filter}")
@@ -96,15 +103,19 @@ def perceive(
             "(camera pose in the box frame) and the depth units"
         )
     heights = result.heights[0]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.save(out, heights)
+    with all_or_none():  # the height map and its plot, or neither
+        with atomic_write(paths["--out"]) as handle:
+            np.save(handle, heights)
+        if plot is not None:
+            _plot(paths["--plot"], image, heights, observed, sand)
     typer.echo(
-        f"wrote {out}: {rows} x {cols} cells, {int(observed.sum())} observed "
+        f"wrote {paths['--out']}: {rows} x {cols} cells, {int(observed.sum())} observed "
         f"({100.0 * observed.mean():.1f} %, the rest filled: {fill_mode.value}), heights "
         f"{heights.min() * 1000:.1f} to {heights.max() * 1000:.1f} mm"
     )
     if plot is not None:
-        typer.echo(f"wrote {_plot(plot, image, heights, observed, sand)}")
+        typer.echo(f"wrote {paths['--plot']}")
+    report_created(new_folders)
 
 
 def _triple(flag: str, text: str) -> tuple[float, float, float]:

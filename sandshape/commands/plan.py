@@ -92,7 +92,7 @@ def plan(
     import numpy as np
     from rich.console import Console
 
-    from sandshape.atomic import Output, created_folders, prepare_outputs
+    from sandshape.atomic import Output, all_or_none, created_folders, prepare_outputs, real_path
     from sandshape.env.embodiment import EMBODIMENTS
     from sandshape.env.height_source import HEIGHT_SOURCES
     from sandshape.evaluate.methods import MethodSpec, make_strategy
@@ -111,7 +111,8 @@ def plan(
     if trajectory is not None:
         outputs += [
             Output("--trajectory", trajectory, suffixes=(".csv",)),
-            Output("--trajectory (its JSON)", trajectory.with_suffix(".json")),
+            # Written beside the file the CSV's path resolves to, so checked there too.
+            Output("--trajectory (its JSON)", real_path(trajectory).with_suffix(".json")),
         ]
     paths = prepare_outputs(outputs, {"GOAL": goal})
     new_folders = created_folders([paths.get(o.flag) for o in outputs])
@@ -126,25 +127,26 @@ def plan(
     # One validated start for the plan and for --simulate alike.
     origin = np.array(point or (box_x / 2, box_y / 2, sand.h0 + env.start_clearance))
     console = Console()
-    if planned:
-        from sandshape.planners import plan_bcpp
+    with all_or_none():  # every output, or none (a failing last one undoes the rest)
+        if planned:
+            from sandshape.planners import plan_bcpp
 
-        coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
-        _print_plan(coverage, goal, target, env, console)
-        if trajectory is not None:  # before any file: an unreachable waypoint writes nothing
-            _export(origin, coverage.waypoints, paths["--trajectory"], console)
-        steps = coverage.expected_steps(env.max_delta)
-        document = {**coverage.to_dict(), "expected_steps": steps}
-        text = json.dumps(document, indent=1) + "\n"
-        written = write_text_atomic(paths["--out"], text)
-        console.print(f"waypoints written to {written}", markup=False)
-    if simulate:
-        _simulate(spec.label, strategy, target, env, origin, paths, console, planned)
-    elif plot:
-        from sandshape.viz import plot_plan
+            coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
+            _print_plan(coverage, goal, target, env, console)
+            if trajectory is not None:  # before any file: an unreachable waypoint writes nothing
+                _export(origin, coverage.waypoints, paths["--trajectory"], console)
+            steps = coverage.expected_steps(env.max_delta)
+            document = {**coverage.to_dict(), "expected_steps": steps}
+            text = json.dumps(document, indent=1) + "\n"
+            written = write_text_atomic(paths["--out"], text)
+            console.print(f"waypoints written to {written}", markup=False)
+        if simulate:
+            _simulate(spec.label, strategy, target, env, origin, paths, console, planned)
+        elif plot:
+            from sandshape.viz import plot_plan
 
-        written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
-        console.print(f"plan plot written to {written}", markup=False)
+            written = plot_plan(target.heights, coverage.waypoints, origin, sand, paths["--plot"])
+            console.print(f"plan plot written to {written}", markup=False)
     report_created(new_folders)
 
 

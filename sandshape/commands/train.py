@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import EXIT_INTERRUPTED, EXIT_TERMINATED, user_errors
 
 
 @user_errors
@@ -59,15 +59,26 @@ def train(
     """Train a policy; validation on held-out training goals, checkpoints, Ctrl-C saves."""
     from rich.console import Console
 
+    from sandshape.atomic import Output, prepare_outputs
+
     console = Console()
     command = "sandshape " + shlex.join(sys.argv[1:]) if sys.argv[1:] else "sandshape train"
+    # The run folder is checked before the (long) setup: a regular file or a path under one,
+    # a read-only place, or a folder holding the model to import.
+    if import_sb3 is not None:
+        spec = Output("--out", out / "imported.safetensors")
+    elif resume is not None:
+        spec = Output("--resume", resume, kind="folder", members=("*",))
+    else:
+        spec = Output("--out", out, kind="folder", members=("*",))
+    prepare_outputs([spec], {"--import-sb3": import_sb3})
     if import_sb3 is not None:
         from sandshape.rl.policy_file import import_sb3_zip
 
         path = import_sb3_zip(
             import_sb3, out / "imported.safetensors", algo or "tqc", trust, {"command": command}
         )
-        console.print(f"policy written to {path}")
+        console.print(f"policy written to {path}", markup=False)
         return
 
     from sandshape.rl.config import variant_config
@@ -97,9 +108,13 @@ def train(
         trainer = Trainer(config, out, command=command, progress=progress, max_minutes=minutes)
     result = trainer.run()
     _print_result(console, result)
+    if result.interrupted:
+        # The run is saved (each file atomically), but it did not finish: a script must see it.
+        raise typer.Exit(code=EXIT_TERMINATED if result.terminated else EXIT_INTERRUPTED)
 
 
 def _print_result(console, result) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title="validation (held-out training goals)")
@@ -111,7 +126,7 @@ def _print_result(console, result) -> None:
         "Changed [%]",
         "Execution [steps]",
     ):
-        table.add_column(column, justify="right")
+        table.add_column(escape(column), justify="right")  # "[mm]" is not markup
     rows = [("B-CPP", "", "", result.reference)] if result.reference else []
     rows += [
         (str(h["steps"]), str(h["updates"]), f"{h['wall_time_s'] / 60:.1f}", h)
@@ -131,5 +146,6 @@ def _print_result(console, result) -> None:
     console.print(
         f"{state}: {result.steps} steps, {result.updates} updates, "
         f"{result.wall_time_s / 60:.1f} min; best policy {result.best_policy}; "
-        f"resume with --resume {result.out}"
+        f"resume with --resume {result.out}",
+        markup=False,
     )

@@ -23,7 +23,7 @@ from sandshape.env.embodiment import EMBODIMENTS
 from sandshape.env.episodes import check_goals, paired_episode, placed_goal
 from sandshape.env.height_source import HEIGHT_SOURCES, HeightSource
 from sandshape.env.rewards import shaping_distance
-from sandshape.errors import ConfigError
+from sandshape.errors import ConfigError, Terminated
 from sandshape.evaluate import metrics
 from sandshape.evaluate.methods import MethodSpec, check_methods, make_strategy, parse_methods
 from sandshape.evaluate.mismatch import MismatchConfig, episode_world
@@ -332,6 +332,9 @@ def run_episodes(
 #: so that a job sent through the pool's pipe is only a method and its episode indices.
 _WORKER_ARGS: tuple = ()
 
+#: Signals the parent holds back while workers start, and that the workers leave to it.
+_DEFERRED = {signal.SIGINT, signal.SIGTERM}
+
 #: Seconds between the parent's checks for Ctrl-C while it waits on the workers.
 _POLL_S = 0.1
 
@@ -339,8 +342,10 @@ _POLL_S = 0.1
 def _init_worker(goals: GoalSet, config: EvalConfig, env_config: EnvConfig) -> None:
     # Ctrl-C reaches the whole process group: the parent alone handles it (and stops the
     # workers), so the user sees one line and no traceback per worker.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # discards one pending from start-up, too
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked by _sigint_deferred
+    # SIGTERM likewise: the parent turns it into the same clean-up and kills the workers.
+    for signum in _DEFERRED:
+        signal.signal(signum, signal.SIG_IGN)  # discards one pending from start-up, too
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _DEFERRED)  # blocked by _sigint_deferred
     # Worker processes share the cores: one numba thread each avoids oversubscription.
     import numba
 
@@ -371,23 +376,26 @@ def _sigint_deferred():
 
     When the block lifts, a recorded or pending Ctrl-C raises ``KeyboardInterrupt`` with every
     worker registered, so the caller's clean-up stops them all. A SIGINT that the process was
-    told to ignore (a background job of a script) stays ignored.
+    told to ignore (a background job of a script) stays ignored. SIGTERM is held back the same
+    way and then raises :class:`~sandshape.errors.Terminated`.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     received: list[int] = []
-    previous_handler = signal.getsignal(signal.SIGINT)
-    deferring = callable(previous_handler)
-    if deferring:
-        signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
-    previous_mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    previous = {signum: signal.getsignal(signum) for signum in _DEFERRED}
+    deferred = [signum for signum, handler in previous.items() if callable(handler)]
+    for signum in deferred:
+        signal.signal(signum, lambda signum, frame: received.append(signum))
+    previous_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED)
     try:
         yield
     finally:
-        if deferring:
-            signal.signal(signal.SIGINT, previous_handler)
+        for signum in deferred:
+            signal.signal(signum, previous[signum])
         signal.pthread_sigmask(signal.SIG_SETMASK, previous_mask)  # a pending one arrives here
+    if signal.SIGTERM in received:
+        raise Terminated
     if received:
         raise KeyboardInterrupt
 

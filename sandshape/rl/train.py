@@ -28,7 +28,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from sandshape.atomic import write_text_atomic
 from sandshape.env import SandShapingVecEnv
 from sandshape.env.sand_env import load_default_goals
-from sandshape.errors import ConfigError
+from sandshape.errors import ConfigError, Terminated, raise_terminated
 from sandshape.goals import GoalSet
 from sandshape.planners.bcpp import BcppConfig, BcppStrategy
 from sandshape.rl import checkpoint as ckpt
@@ -237,6 +237,8 @@ class TrainResult:
     reference: dict[str, float] = field(default_factory=dict)
     interrupted: bool = False
     best_policy: Path | None = None
+    #: Stopped by SIGTERM (``interrupted`` is then True as well).
+    terminated: bool = False
 
 
 class _Monitor(BaseCallback):
@@ -529,8 +531,8 @@ class Trainer:
     # -- the run -----------------------------------------------------------------------------
     def run(self) -> TrainResult:
         """Train until ``config.steps`` transitions, the time limit, or Ctrl-C (then save)."""
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-        interrupted = False
+        previous = signal.signal(signal.SIGTERM, raise_terminated)
+        interrupted = terminated = False
         try:
             try:
                 self._setup()
@@ -542,8 +544,8 @@ class Trainer:
                         reset_num_timesteps=False,
                         tb_log_name="run",
                     )
-            except KeyboardInterrupt:
-                interrupted = True
+            except KeyboardInterrupt as stop:
+                interrupted, terminated = True, isinstance(stop, Terminated)
                 if not hasattr(self, "model"):
                     raise
             if self.history and self.history[-1]["steps"] != self.model.num_timesteps:
@@ -562,8 +564,5 @@ class Trainer:
             self.reference,
             interrupted,
             best if best.is_file() else None,
+            terminated,
         )
-
-
-def _raise_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt

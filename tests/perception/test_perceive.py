@@ -144,3 +144,32 @@ def test_bad_inputs_give_one_clear_line(tmp_path, scene):
     )
     missing = tmp_path / "missing.npy"
     assert "no such file" in one_error_line(perceive(tmp_path, missing, intr, extr)[0])
+
+
+def test_height_map_and_plot_are_written_whole_or_not_at_all(tmp_path, scene, monkeypatch):
+    """A full disk leaves the old height map byte for byte (``np.save`` truncated it first), and
+    a plot that cannot be written takes the height map with it."""
+    from sandshape import atomic
+
+    np.save(tmp_path / "depth.npy", scene[0])
+    intr, extr = write_calibration(tmp_path)
+    (tmp_path / "heights.npy").write_bytes(b"the old map")
+
+    def full(_fd):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(atomic.os, "fsync", full)
+        result, out = perceive(tmp_path, tmp_path / "depth.npy", intr, extr)
+    assert result.exit_code == 1 and "No space left" in result.output, result.output
+    assert out.read_bytes() == b"the old map"
+
+    def plot_fails(figure, path, **kwargs):
+        raise atomic.OutputError(f"cannot write {path}: No space left on device")
+
+    monkeypatch.setattr(atomic, "save_figure", plot_fails)
+    result, out = perceive(tmp_path, tmp_path / "depth.npy", intr, extr, "--plot",
+                           str(tmp_path / "p.png"))  # fmt: skip
+    assert result.exit_code == 1, result.output
+    assert out.read_bytes() == b"the old map"
+    assert not list(tmp_path.glob(".*.tmp"))
