@@ -103,9 +103,11 @@ def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PN
     units = np.nan_to_num(np.asarray(depth, dtype=np.float64) / depth_scale, nan=0.0)
     if units.max(initial=0.0) > np.iinfo(np.uint16).max:
         raise ConfigError("depth too large for a 16-bit PNG at this scale")
-    path = Path(path)
-    iio.imwrite(path, np.round(units).astype(np.uint16), plugin="pillow")
-    return path
+    from sandshape.atomic import atomic_write, real_path
+
+    with atomic_write(path) as handle:  # whole or absent
+        iio.imwrite(handle, np.round(units).astype(np.uint16), plugin="pillow", extension=".png")
+    return real_path(path)
 
 
 # -- calibration files ----------------------------------------------------------------------

@@ -12,7 +12,7 @@ from sandshape.robot.config import RobotConfig
 from sandshape.robot.kinematics import UR5eKinematics
 from sandshape.robot.trajectory import JointTrajectory
 from sandshape.sim.config import SandConfig
-from sandshape.viz import new_figure
+from sandshape.viz import new_figure, save_figure
 
 
 def render_arm(
@@ -50,10 +50,11 @@ def render_arm(
     renderer.update_scene(data, camera)
     image = renderer.render()
     renderer.close()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    imsave(path, image)
-    return path
+    from sandshape.atomic import atomic_write, figure_format, real_path
+
+    with atomic_write(path) as handle:  # whole or absent
+        imsave(handle, image, format=figure_format(path))
+    return real_path(path)
 
 
 def plot_arm(
@@ -86,10 +87,7 @@ def plot_arm(
     ax.set_box_aspect((0.8, 0.8, 0.8))
     ax.view_init(elev=22, azim=-125)
     ax.legend(loc="upper left", fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def plot_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
@@ -117,7 +115,4 @@ def plot_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
     axes[0].legend(ncol=6, fontsize=8, loc="lower right")
     axes[1].set_xlabel("time [s]")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path, dpi=110)
