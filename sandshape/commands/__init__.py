@@ -102,12 +102,33 @@ def robot_option(when: str = "") -> Any:
 
 
 def check_seed(seed: int, flag: str = "--seed") -> int:
-    """A seed must be a non-negative integer (``numpy.random.default_rng`` refuses others)."""
+    """A seed must be an integer in [0, 2**63 - 1] (``numpy.random.default_rng`` refuses
+    negative ones; the bound keeps seeds one 64-bit word, as files and reports store them)."""
     from sandshape.errors import ConfigError
 
-    if seed < 0:
-        raise ConfigError(f"{flag} must be >= 0, got {seed}")
+    if not 0 <= seed <= MAX_SEED:
+        raise ConfigError(f"{flag} must lie in [0, {MAX_SEED}] (2**63 - 1), got {seed}")
     return seed
+
+
+#: Largest seed (2**63 - 1).
+MAX_SEED = 2**63 - 1
+
+
+def check_workers(workers: int, flag: str = "--workers") -> int:
+    """``workers`` capped at the cores, with one warning line when it is more."""
+    import os
+
+    from sandshape.errors import ConfigError
+
+    if workers < 1:
+        raise ConfigError(f"{flag} must be >= 1, got {workers}")
+    cores = os.cpu_count() or 1
+    if workers > cores:
+        typer.echo(f"warning: {flag} {workers} is more than the {cores} cores; using {cores}",
+                   err=True)  # fmt: skip
+        return cores
+    return workers
 
 
 def goal_box_configs(path, goals):

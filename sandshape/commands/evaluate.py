@@ -7,6 +7,8 @@ from pathlib import Path
 import typer
 
 from sandshape.commands import (
+    check_seed,
+    check_workers,
     goal_box_configs,
     height_source_option,
     method_files,
@@ -19,6 +21,9 @@ from sandshape.errors import ConfigError
 #: Largest --episodes without --max-episodes: far above any real benchmark (the paper: 100),
 #: low enough that a typo cannot fill the memory with per-episode results.
 MAX_EPISODES = 1_000_000
+
+#: Most episodes --max-episodes may allow (episode indices stay 32-bit; days of compute).
+HARD_MAX_EPISODES = 2**31 - 1
 
 
 @user_errors
@@ -64,6 +69,12 @@ def evaluate(
     from sandshape.evaluate.methods import check_methods
     from sandshape.goals import default_goal_set_path, load_goal_set
 
+    check_seed(seed)
+    workers = check_workers(workers)
+    if not 1 <= max_episodes <= HARD_MAX_EPISODES:
+        raise ConfigError(
+            f"--max-episodes must lie in [1, {HARD_MAX_EPISODES}], got {max_episodes}"
+        )
     if episodes > max_episodes:
         raise ConfigError(
             f"--episodes {episodes} exceeds the limit of {max_episodes} episodes (results of "

@@ -72,6 +72,13 @@ def perceive(
             f"--bin must be mean, min or max and --fill constant, nearest or interpolate; got "
             f"{binning!r}, {fill!r}"
         ) from None
+    from sandshape.goals.io import MAX_GOAL_CELLS
+
+    if not (min(rows, cols) >= 1 and rows * cols <= MAX_GOAL_CELLS):
+        raise ConfigError(
+            f"--rows {rows} --cols {cols}: the grid must have 1 to {MAX_GOAL_CELLS} cells "
+            "(256 x 256)"
+        )
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
     image = read_depth(depth, depth_scale)
     camera = Camera(read_intrinsics(intrinsics), read_pose(extrinsics), near, far)

@@ -110,6 +110,14 @@ class ShapingCore:
             )
         if not np.isfinite(ee_start).all():
             raise ConfigError("end-effector starts must be finite")
+        top = self.config.sand.max_height
+        if not np.isfinite(goals).all() or (
+            goals.size and not 0 <= goals.min() <= goals.max() <= top
+        ):
+            raise ConfigError(
+                f"goal heights must be finite and lie in [0, max_height = {top:g}] m, got "
+                f"[{np.min(goals, initial=0):g}, {np.max(goals, initial=0):g}]"
+            )
         rngs = default_rngs(index) if rngs is None else list(rngs)
         if len(rngs) != index.size:
             raise ConfigError(
@@ -135,6 +143,8 @@ class ShapingCore:
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` as a float64 ``(B, 3)`` array, or ConfigError; changes no state."""
         try:
+            if np.iscomplexobj(actions):  # NumPy would drop the imaginary part with a warning
+                raise TypeError
             array = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
             raise ConfigError(f"actions must be numbers, got {actions!r:.60}") from None

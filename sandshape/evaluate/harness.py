@@ -73,8 +73,8 @@ class EvalConfig:
         for name in ("episodes", "batch_size", "workers"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.seed < 0:
-            raise ConfigError(f"seed must be >= 0, got {self.seed}")
+        if not 0 <= self.seed <= 2**63 - 1:
+            raise ConfigError(f"seed must lie in [0, 2**63 - 1], got {self.seed}")
 
 
 @dataclass

@@ -20,6 +20,7 @@ from __future__ import annotations
 import errno
 import io
 import json
+import math
 import os
 import tokenize
 import zipfile
@@ -149,6 +150,7 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
 
 def _load_numpy(path: Path, kind: str):
     """``np.load`` without pickles; every failure becomes one GoalFileError line."""
+    _check_headers(path, kind)
     try:
         loaded = np.load(path, allow_pickle=False)
         if isinstance(loaded, np.lib.npyio.NpzFile):
@@ -178,6 +180,40 @@ def _load_numpy(path: Path, kind: str):
         raise GoalFileError(
             f"{path}: corrupt {kind} file (damaged header or member: {detail})"
         ) from None
+
+
+#: Most values in one goal file (2**28: 2 GiB of float64, far above any goal set's size).
+MAX_FILE_VALUES = 2**28
+
+
+def _check_headers(path: Path, kind: str) -> None:
+    """Refuse, from the headers alone, arrays too big to load or bigger than the file holds."""
+    from sandshape.npyfile import ArrayHeaderError, array_headers, check_elements
+
+    try:
+        if not _has_numpy_magic(path):
+            return  # np.load says what it is not
+        headers = array_headers(path)
+        check_elements(headers, MAX_FILE_VALUES, "the array")
+    except ArrayHeaderError as err:
+        raise GoalFileError(f"{path}: {err}") from None
+    except OSError as err:
+        raise GoalFileError(f"{path}: corrupt or unreadable {kind} file ({err})") from None
+    limit = _goal_cell_limit()
+    for header in headers:
+        if header.dtype.hasobject:
+            raise GoalFileError(
+                f"{path}: holds a pickled/object array, which sandshape never loads"
+            )
+        grid = header.name in ("", "heights") or len(headers) == 1  # what holds the goals
+        if grid and len(header.shape) in (2, 3) and math.prod(header.shape[-2:]) > limit:
+            rows, cols = header.shape[-2:]
+            name = f"member {header.name!r}" if header.name else "the array"
+            raise GoalFileError(
+                f"{path}: {name} is a grid of {rows} x {cols} cells, above the limit of {limit} "
+                "cells per goal (the default box is 32 x 32); set SANDSHAPE_MAX_GOAL_CELLS to "
+                "raise it"
+            )
 
 
 def _has_numpy_magic(path: Path) -> bool:

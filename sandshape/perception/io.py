@@ -40,6 +40,10 @@ PNG_DEPTH_SCALE = 0.001
 MAX_METRES = 20.0
 
 
+#: Most pixels of a depth image (4096 x 4096; depth cameras give at most a few megapixels).
+MAX_DEPTH_PIXELS = 4096 * 4096
+
+
 class PerceptionInputError(SandshapeError, ValueError):
     """A depth image or calibration file is missing, malformed or inconsistent."""
 
@@ -59,6 +63,12 @@ def read_depth(path: Path | str, depth_scale: float = PNG_DEPTH_SCALE) -> np.nda
     path = _exists(Path(path))
     suffix = path.suffix.lower()
     if suffix == ".npy":
+        from sandshape.npyfile import ArrayHeaderError, array_headers, check_elements
+
+        try:  # the header first: a forged shape must not reach np.load's allocation
+            check_elements(array_headers(path), MAX_DEPTH_PIXELS, "the depth image")
+        except (ArrayHeaderError, OSError) as err:
+            raise PerceptionInputError(f"{path}: {err}") from None
         try:
             data = np.load(path, allow_pickle=False)
         except (ValueError, OSError) as err:
@@ -79,6 +89,7 @@ def read_depth(path: Path | str, depth_scale: float = PNG_DEPTH_SCALE) -> np.nda
     elif suffix == ".png":
         import imageio.v3 as iio
 
+        _check_png_size(path)
         try:
             data = iio.imread(path, plugin="pillow")
         except Exception as err:  # imageio and Pillow raise many kinds for a broken file
@@ -94,6 +105,24 @@ def read_depth(path: Path | str, depth_scale: float = PNG_DEPTH_SCALE) -> np.nda
         raise PerceptionInputError(f"{path}: depth images are .png (16-bit, mm) or .npy (m)")
     depth[depth == 0] = np.nan
     return depth
+
+
+def _check_png_size(path: Path) -> None:
+    """Refuse a PNG above ``MAX_DEPTH_PIXELS`` from its header, before decoding it."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as image:
+            width, height = image.size
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        return  # imread names what is wrong with it
+    except Image.DecompressionBombError:
+        width, height = MAX_DEPTH_PIXELS + 1, 1
+    if width * height > MAX_DEPTH_PIXELS:
+        raise PerceptionInputError(
+            f"{path}: depth image of {width} x {height} px is above the limit of "
+            f"{MAX_DEPTH_PIXELS} pixels (4096 x 4096)"
+        )
 
 
 def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PNG_DEPTH_SCALE):

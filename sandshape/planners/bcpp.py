@@ -39,6 +39,10 @@ class ToolDepth(str, Enum):
 _REDUCERS = {ToolDepth.MEAN: np.mean, ToolDepth.LOWEST: np.min, ToolDepth.HIGHEST: np.max}
 
 
+#: Longest sweep overshoot [cells]: past this the sweep leaves any box sandshape simulates.
+MAX_OVERSHOOT = 256.0
+
+
 @dataclass(frozen=True)
 class BcppConfig:
     """B-CPP settings.
@@ -70,10 +74,16 @@ class BcppConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tool_depth", ToolDepth(self.tool_depth))
-        if not self.slack >= 1.0:
+        if not 1.0 <= self.slack <= 100.0:
             raise ConfigError(
-                f"slack must be >= 1 (a multiple of the plan length), got {self.slack}"
+                f"slack must lie in [1, 100] (a multiple of the plan length), got {self.slack}"
             )
+        if not 0.0 <= self.overshoot <= MAX_OVERSHOOT:
+            raise ConfigError(
+                f"overshoot must lie in [0, {MAX_OVERSHOOT:g}] cells, got {self.overshoot}"
+            )
+        if not 0.0 <= self.clearance <= 1.0:
+            raise ConfigError(f"clearance must lie in [0, 1] m, got {self.clearance}")
 
 
 @dataclass(frozen=True)

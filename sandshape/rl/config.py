@@ -6,6 +6,7 @@ through the JSON header of a policy file and through ``--resume``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -60,6 +61,23 @@ class EncoderSpec:
             raise ConfigError("encoder channels, kernels and strides must be >= 1")
         if min(self.map_features, self.ee_features, self.features_dim) < 1:
             raise ConfigError("encoder feature sizes must be >= 1")
+        # Upper bounds: a policy header is read from a file, and these sizes allocate.
+        limits = {"channels": 256, "kernels": 16, "strides": 16}
+        if len(self.channels) > 6:
+            raise ConfigError(f"encoder layers must be at most 6, got {len(self.channels)}")
+        for name, limit in limits.items():
+            if max(getattr(self, name)) > limit:
+                raise ConfigError(
+                    f"encoder {name} must be at most {limit}, got {list(getattr(self, name))}"
+                )
+        for name in ("map_features", "ee_features", "features_dim"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value > 8192:
+                raise ConfigError(f"encoder {name} must be an integer in [1, 8192], got {value!r}")
+        if not (isinstance(self.velocity_gain, (int, float)) and 0 <= self.velocity_gain <= 1e3):
+            raise ConfigError(
+                f"encoder velocity_gain must lie in [0, 1000], got {self.velocity_gain!r}"
+            )
 
 
 ENCODERS: dict[str, EncoderSpec] = {
@@ -81,6 +99,82 @@ def encoder_spec(name: str) -> EncoderSpec:
     if name not in ENCODERS:
         raise ConfigError(f"unknown encoder {name!r}; choose from " + ", ".join(ENCODERS))
     return ENCODERS[name]
+
+
+#: Inclusive bounds of TrainConfig's numbers: each far beyond any useful run, low enough that
+#: a typo (or a crafted config.json) cannot ask for terabytes or run for years.
+TRAIN_BOUNDS: dict[str, tuple[float, float]] = {
+    "steps": (1, 10**10),
+    "envs": (1, 4096),
+    "seed": (0, 2**63 - 1),
+    "buffer_size": (1, 10**8),
+    "batch_size": (1, 65536),
+    "learning_rate": (0.0, 1.0),
+    "gamma": (0.0, 1.0),
+    "tau": (0.0, 1.0),
+    "learning_starts": (0, 10**10),
+    "train_freq": (1, 10**6),
+    "gradient_steps": (0, 10**4),
+    "action_noise": (0.0, 10.0),
+    "n_critics": (1, 64),
+    "n_quantiles": (1, 1024),
+    "top_quantiles_to_drop": (0, 1024),
+    "reward_scale": (0.0, 1e6),
+    "torch_threads": (1, 1024),
+    "demos": (0, 10**6),
+    "bc_steps": (0, 10**8),
+    "bc_batch_size": (1, 65536),
+    "bc_learning_rate": (0.0, 1.0),
+    "bc_eval_every": (0, 10**10),
+    "bc_regularise": (0, 10**8),
+    "demo_noise": (0.0, 10.0),
+    "critic_warmup": (0, 10**8),
+    "eval_every": (1, 10**10),
+    "eval_episodes": (1, 10**5),
+    "val_fraction": (0.0, 1.0),
+}
+
+#: Widest hidden layer and most hidden layers of the actor and critics.
+MAX_LAYER_WIDTH, MAX_LAYERS = 8192, 16
+
+
+def _check_fields(config: TrainConfig) -> None:
+    """Types and bounds of every field, each failure one line with the field, value and bound
+    (a config.json of a checkpoint comes through here, so nothing may be taken on trust)."""
+    hints = {"int": int, "float": float, "str": str, "bool": bool}
+    for item in fields(config):
+        value = getattr(config, item.name)
+        kind = hints.get(str(item.type))
+        if kind is bool and not isinstance(value, bool):
+            raise ConfigError(f"{item.name} must be true or false, got {value!r}")
+        if kind is str and not isinstance(value, str):
+            raise ConfigError(f"{item.name} must be text, got {value!r}")
+        if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
+            raise ConfigError(f"{item.name} must be an integer, got {value!r}")
+        if kind is float and (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
+            raise ConfigError(f"{item.name} must be a finite number, got {value!r}")
+        if item.name in TRAIN_BOUNDS:
+            low, high = TRAIN_BOUNDS[item.name]
+            if not low <= value <= high:
+                bounds = ", ".join(
+                    f"{b:g}" if isinstance(b, float) else str(b) for b in (low, high)
+                )
+                raise ConfigError(f"{item.name} must lie in [{bounds}], got {value!r}")
+    arch = config.net_arch
+    if (
+        not isinstance(arch, (list, tuple))
+        or not 1 <= len(arch) <= MAX_LAYERS
+        or not all(isinstance(w, int) and not isinstance(w, bool) for w in arch)
+        or not all(1 <= w <= MAX_LAYER_WIDTH for w in arch)
+    ):
+        raise ConfigError(
+            f"net_arch must be 1 to {MAX_LAYERS} layer widths in [1, {MAX_LAYER_WIDTH}], "
+            f"got {arch!r}"[:300]
+        )
 
 
 @dataclass(frozen=True)
@@ -203,6 +297,7 @@ class TrainConfig:
     val_fraction: float = 0.1
 
     def __post_init__(self) -> None:
+        _check_fields(self)
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         reward = "progressive" if self.reward == "prog" else self.reward
         from sandshape.planners.bcpp import ToolDepth

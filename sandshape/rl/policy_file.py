@@ -24,10 +24,17 @@ from sandshape.atomic import write_bytes_atomic
 from sandshape.env.config import EnvConfig
 from sandshape.env.observations import action_space, observation_space
 from sandshape.errors import ConfigError
-from sandshape.rl.config import ALGORITHMS, EncoderSpec
+from sandshape.rl.config import ALGORITHMS, MAX_LAYER_WIDTH, MAX_LAYERS, EncoderSpec
 from sandshape.rl.encoders import MapEncoder
 from sandshape.rl.errors import PolicyFileError
 from sandshape.rl.serialize import env_config_from_dict, env_config_to_dict
+
+#: Bounds of a policy header, which comes from a file: JSON size and nesting, hidden layers,
+#: and the grid of its environment (the goal-cell limit).
+MAX_HEADER_CHARS = 1_000_000
+MAX_HEADER_DEPTH = 16
+MAX_POLICY_CELLS = 256 * 256
+MAX_ACTOR_WEIGHTS = 20_000_000
 
 FORMAT = "sandshape-policy"
 VERSION = 1
@@ -70,11 +77,55 @@ class PolicySpec:
             if algo not in ALGORITHMS:
                 raise ConfigError(f"unknown algorithm {algo!r}")
             encoder = EncoderSpec(**header["encoder"])
-            net_arch = tuple(int(v) for v in header["net_arch"])
+            net_arch = header["net_arch"]
+            if (
+                not isinstance(net_arch, list)
+                or not 1 <= len(net_arch) <= MAX_LAYERS
+                or not all(type(w) is int and 1 <= w <= MAX_LAYER_WIDTH for w in net_arch)
+            ):
+                raise ConfigError(
+                    f"net_arch must be 1 to {MAX_LAYERS} integer widths in [1, "
+                    f"{MAX_LAYER_WIDTH}], got {str(net_arch)[:80]}"
+                )
             env_config = env_config_from_dict(header["env_config"])
-        except (KeyError, TypeError, ValueError) as err:
-            raise PolicyFileError(f"its header does not describe a policy ({err})") from None
-        return cls(algo, encoder, net_arch, env_config)
+            rows, cols = env_config.sand.grid_shape
+            if rows * cols > MAX_POLICY_CELLS:
+                raise ConfigError(
+                    f"env_config grid {rows} x {cols} is above the limit of {MAX_POLICY_CELLS} "
+                    "cells"
+                )
+            _check_network_size(encoder, tuple(net_arch), (rows, cols))
+        except (KeyError, TypeError, ValueError, OverflowError) as err:
+            detail = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+            raise PolicyFileError(f"its header does not describe a policy ({detail})") from None
+        return cls(algo, encoder, tuple(net_arch), env_config)
+
+
+def _check_network_size(encoder: EncoderSpec, net_arch: tuple[int, ...], grid) -> None:
+    """Count the actor's weights from the sizes alone, before any is allocated: a header can
+    describe a network of terabytes, or convolutions that do not fit the grid."""
+    h, w = grid
+    convs, channels = 0, 3
+    for out, kernel, stride in zip(encoder.channels, encoder.kernels, encoder.strides, strict=True):
+        h, w = (h + 2 - kernel) // stride + 1, (w + 2 - kernel) // stride + 1
+        if h < 1 or w < 1:
+            raise ConfigError(
+                f"encoder kernel {kernel} with stride {stride} leaves no output on the "
+                f"{grid[0]} x {grid[1]} grid"
+            )
+        convs += channels * out * kernel * kernel
+        channels = out
+    branches = 2 if encoder.kind == "gated" else 1
+    size = branches * (convs + channels * h * w * encoder.map_features)
+    size += 9 * encoder.ee_features + encoder.ee_features**2
+    size += (encoder.map_features + encoder.ee_features) * encoder.features_dim
+    widths = (encoder.features_dim, *net_arch, 6)
+    size += sum(a * b for a, b in zip(widths[:-1], widths[1:], strict=True))
+    if size > MAX_ACTOR_WEIGHTS:
+        raise ConfigError(
+            f"the network it describes has about {size} weights, above the limit of "
+            f"{MAX_ACTOR_WEIGHTS}"
+        )
 
 
 def policy_class(algo: str):
@@ -153,10 +204,22 @@ def read_header(path: str | Path) -> dict[str, Any]:
         ) from None
     if META_KEY not in metadata:
         raise PolicyFileError(f"{path} is a safetensors file but not a sandshape policy")
+    text = metadata[META_KEY]
+    if len(text) > MAX_HEADER_CHARS:
+        raise PolicyFileError(
+            f"{path}: the policy header has {len(text)} characters, above the limit of "
+            f"{MAX_HEADER_CHARS}"
+        )
     try:
-        header = json.loads(metadata[META_KEY])
+        header = json.loads(text)
     except json.JSONDecodeError:
         raise PolicyFileError(f"{path} has a corrupt policy header (invalid JSON)") from None
+    except RecursionError:
+        raise PolicyFileError(f"{path}: the policy header is nested too deeply") from None
+    if _depth(header) > MAX_HEADER_DEPTH:
+        raise PolicyFileError(
+            f"{path}: the policy header is nested deeper than {MAX_HEADER_DEPTH} levels"
+        )
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise PolicyFileError(f"{path} is a safetensors file but not a sandshape policy")
     if header.get("version") != VERSION:
@@ -165,6 +228,14 @@ def read_header(path: str | Path) -> dict[str, Any]:
             f"version {VERSION}"
         )
     return header
+
+
+def _depth(value: Any, level: int = 0) -> int:
+    """Nesting depth of decoded JSON (stops counting past the limit)."""
+    if level > MAX_HEADER_DEPTH or not isinstance(value, (dict, list)):
+        return level
+    items = value.values() if isinstance(value, dict) else value
+    return max((_depth(item, level + 1) for item in items), default=level + 1)
 
 
 def load_policy(path: str | Path) -> LoadedPolicy:
@@ -194,6 +265,13 @@ def load_policy(path: str | Path) -> LoadedPolicy:
     missing = sorted(set(expected) - set(tensors))
     extra = sorted(set(tensors) - set(expected))
     shapes = [k for k in expected if k in tensors and tensors[k].shape != expected[k].shape]
+    dtypes = [k for k in expected if k in tensors and tensors[k].dtype != expected[k].dtype]
+    if dtypes and not (missing or extra or shapes):
+        key = dtypes[0]
+        raise PolicyFileError(
+            f"{path}: tensor {key!r} is {tensors[key].dtype}, the network needs "
+            f"{expected[key].dtype}"
+        )
     if missing or extra or shapes:
         detail = (missing and f"missing {missing[:3]}") or (extra and f"unexpected {extra[:3]}")
         detail = detail or f"shape of {shapes[:3]}"

@@ -333,10 +333,18 @@ class Trainer:
         path = Path(out) / CONFIG_FILE
         if not path.is_file():
             raise ConfigError(f"{out} holds no training run to resume ({CONFIG_FILE} is missing)")
-        data = json.loads(path.read_text())
+        # Everything resuming reads is checked here, before the (long) setup.
+        data = ckpt.read_json(path, "training config")
         if steps is not None:
             data["steps"] = steps
-        trainer = cls(TrainConfig.from_dict(data), Path(out), **kwargs)
+        try:
+            config = TrainConfig.from_dict(data)
+        except ConfigError as err:
+            raise ConfigError(f"{path}: {err}") from None
+        ckpt.read_meta(Path(out))
+        if (Path(out) / ckpt.BUFFER_FILE).is_file():
+            ckpt.check_buffer_file(Path(out) / ckpt.BUFFER_FILE)
+        trainer = cls(config, Path(out), **kwargs)
         trainer._resuming = True
         return trainer
 

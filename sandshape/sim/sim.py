@@ -228,6 +228,7 @@ class SandSim:
                     f"state.{name} has shape {given.shape} and dtype {given.dtype}, expected "
                     f"{target.shape} and {target.dtype}"
                 )
+        _check_state_values(state, self._config)
         for name, target in self._state_arrays().items():
             np.copyto(target, getattr(state, name))
 
@@ -358,3 +359,25 @@ class SandSim:
 
     def __repr__(self) -> str:
         return f"SandSim(batch_size={self._batch_size}, config={self._config!r})"
+
+
+def _check_state_values(state: SimState, config: SandConfig) -> None:
+    """Values the kernels rely on: heights in [0, max_height], a finite tool position, and
+    footprints inside the grid (an index beyond it is an out-of-bounds access in a kernel)."""
+    heights = state.heights
+    if not np.isfinite(heights).all():
+        raise ConfigError("state.heights must be finite (got NaN or infinity)")
+    if heights.size and not (heights.min() >= 0 and heights.max() <= config.max_height):
+        raise ConfigError(
+            f"state.heights must lie in [0, max_height = {config.max_height:g}] m, got "
+            f"[{heights.min():g}, {heights.max():g}]"
+        )
+    if not np.isfinite(state.tool_pos).all():
+        raise ConfigError("state.tool_pos must be finite (got NaN or infinity)")
+    rows, cols = state.grid_shape
+    i0, i1, j0, j1 = state.footprint.T
+    if not ((i0 >= 0) & (i0 <= i1) & (i1 <= rows) & (j0 >= 0) & (j0 <= j1) & (j1 <= cols)).all():
+        raise ConfigError(
+            f"state.footprint rectangles (i0, i1, j0, j1) must satisfy 0 <= i0 <= i1 <= {rows} "
+            f"and 0 <= j0 <= j1 <= {cols}, got {state.footprint[:2].tolist()}"
+        )

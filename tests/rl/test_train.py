@@ -125,7 +125,7 @@ def test_bad_training_options_are_refused():
         variant_config("gpu")
     with pytest.raises(ConfigError, match="unknown reward"):
         variant_config(reward="sparse")
-    with pytest.raises(ConfigError, match="steps must be >= 1"):
+    with pytest.raises(ConfigError, match=r"steps must lie in \[1, "):
         variant_config(steps=0)
 
 

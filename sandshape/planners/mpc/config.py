@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import Literal
 
@@ -17,6 +18,14 @@ PRESETS: dict[str, dict[str, int]] = {
     "fast": {"horizon": 3, "samples": 32, "iters": 2, "elites": 4},
 }
 """Budget of each preset; explicit options override it."""
+
+#: Bounds of the planning budget: far above the presets (a decision then takes minutes), low
+#: enough that a typo cannot make one decision run for hours or fill the memory.
+MAX_HORIZON = 100
+MAX_SAMPLES = 10_000
+MAX_ITERS = 100
+MAX_ROLLOUTS = 1_000_000
+MAX_EPISODE_STEPS = 10_000
 
 
 @dataclass(frozen=True)
@@ -78,9 +87,15 @@ class MpcConfig:
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
         checks = [
-            (self.horizon >= 1, f"horizon must be >= 1 step, got {self.horizon}"),
-            (self.samples >= 4, f"samples must be >= 4, got {self.samples}"),
-            (self.iters >= 1, f"iters must be >= 1, got {self.iters}"),
+            (
+                1 <= self.horizon <= MAX_HORIZON,
+                f"horizon must lie in [1, {MAX_HORIZON}] steps, got {self.horizon}",
+            ),
+            (
+                4 <= self.samples <= MAX_SAMPLES,
+                f"samples must lie in [4, {MAX_SAMPLES}], got {self.samples}",
+            ),
+            (1 <= self.iters <= MAX_ITERS, f"iters must lie in [1, {MAX_ITERS}], got {self.iters}"),
             (
                 1 <= self.elites <= self.samples,
                 f"elites must lie in [1, samples = {self.samples}], got {self.elites}",
@@ -92,11 +107,25 @@ class MpcConfig:
             (self.step_cost_mm >= 0, "step_cost_mm must be >= 0"),
             (self.stop_tol_mm >= 0, "stop_tol_mm must be >= 0"),
             (self.overdig >= 0, f"overdig must be >= 0 m, got {self.overdig}"),
-            (self.max_steps >= 2, f"max_steps must be >= 2, got {self.max_steps}"),
+            (
+                2 <= self.max_steps <= MAX_EPISODE_STEPS,
+                f"max_steps must lie in [2, {MAX_EPISODE_STEPS}], got {self.max_steps}",
+            ),
+            (self.overdig <= 1.0, f"overdig must be <= 1 m, got {self.overdig}"),
+            (self.init_std <= 100.0, f"init_std must be <= 100, got {self.init_std}"),
+            *(
+                (math.isfinite(getattr(self, name)), f"{name} must be finite")
+                for name in ("outside_weight", "step_cost_mm", "stop_tol_mm")
+            ),
         ]
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
+        if self.rollouts_per_decision > MAX_ROLLOUTS:
+            raise ConfigError(
+                f"samples x iters x (horizon + 1) = {self.rollouts_per_decision} simulated steps "
+                f"per decision is above the limit of {MAX_ROLLOUTS}"
+            )
 
     @property
     def rollouts_per_decision(self) -> int:
