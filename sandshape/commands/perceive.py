@@ -80,6 +80,14 @@ def perceive(
             "(256 x 256)"
         )
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
+    robot = None
+    if tool is not None:
+        pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
+        if not min(size) > 0:
+            raise ConfigError(f"--tool-size must be three sizes > 0 m, got {tool_size!r}")
+        robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
+    if not edge_filter >= 0:
+        raise ConfigError(f"--edge-filter must be >= 0 m, got {edge_filter}")
     image = read_depth(depth, depth_scale)
     camera = Camera(read_intrinsics(intrinsics), read_pose(extrinsics), near, far)
     k = camera.intrinsics
@@ -89,14 +97,6 @@ def perceive(
             f"{k.width} x {k.height}"
         )
     camera.box_window(sand, sand.max_height)  # raises when the box is not in view at all
-    robot = None
-    if tool is not None:
-        pos, size = _triple("--tool", tool), _triple("--tool-size", tool_size)
-        if not min(size) > 0:
-            raise ConfigError(f"--tool-size must be three sizes > 0 m, got {tool_size!r}")
-        robot = Occluders.tool(np.array([pos]), (size[0], size[1]), size[2])
-    if not edge_filter >= 0:
-        raise ConfigError(f"--edge-filter must be >= 0 m, got {edge_filter}")
     reconstructor = Reconstructor(
         camera, sand, bin_mode, fill_mode, edge_filter=edge_filter if edge_filter > 0 else None
     )

@@ -362,7 +362,7 @@ class SandSim:
 
 
 def _check_state_values(state: SimState, config: SandConfig) -> None:
-    """Values the kernels rely on: heights in [0, max_height], a finite tool position, and
+    """Values the kernels rely on: heights in [0, max_height], a placed tool's finite position, and
     footprints inside the grid (an index beyond it is an out-of-bounds access in a kernel)."""
     heights = state.heights
     if not np.isfinite(heights).all():
@@ -372,8 +372,8 @@ def _check_state_values(state: SimState, config: SandConfig) -> None:
             f"state.heights must lie in [0, max_height = {config.max_height:g}] m, got "
             f"[{heights.min():g}, {heights.max():g}]"
         )
-    if not np.isfinite(state.tool_pos).all():
-        raise ConfigError("state.tool_pos must be finite (got NaN or infinity)")
+    if not np.isfinite(state.tool_pos[state.placed]).all():
+        raise ConfigError("state.tool_pos of a placed tool must be finite (got NaN or infinity)")
     rows, cols = state.grid_shape
     i0, i1, j0, j1 = state.footprint.T
     if not ((i0 >= 0) & (i0 <= i1) & (i1 <= rows) & (j0 >= 0) & (j0 <= j1) & (j1 <= cols)).all():
