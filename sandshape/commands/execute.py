@@ -125,7 +125,7 @@ def execute(
         if out is not None:
             write_text_atomic(paths["--out"], json.dumps(report, indent=1) + "\n")
     if plot is not None:
-        console.print(f"height maps written to {paths['--plot']}", markup=False)
+        typer.echo(f"height maps written to {paths['--plot']}")  # plain: no markup, no wrap
     if out is not None:
-        console.print(f"report written to {paths['--out']}", markup=False)
+        typer.echo(f"report written to {paths['--out']}")
     report_created(new_folders)

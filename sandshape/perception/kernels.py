@@ -31,7 +31,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+# Cached where a cache can be written, else compiled at import (a read-only install).
+from sandshape.sim.kernels import _compile
 
 MEAN, MIN, MAX = 0, 1, 2  # binning modes, as in ``Binning``
 
@@ -39,7 +42,7 @@ MEAN, MIN, MAX = 0, 1, 2  # binning modes, as in ``Binning``
 # -- ray casting ----------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _slab(o, inv, lo, hi, t0, t1):
     """Clip ``[t0, t1]`` to the slab ``lo <= o + t d <= hi`` (``inv = 1 / d``, inf for d = 0);
     empty when t0 > t1."""
@@ -54,7 +57,7 @@ def _slab(o, inv, lo, hi, t0, t1):
     return max(t0, ta), min(t1, tb)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _triangle_hit(ox, oy, oz, dx, dy, dz, ta, tb, x0, y0, ic, a, bu, bv):
     """First ``t`` in ``[ta, tb]`` where the ray meets ``z = a + bu u + bv v`` (else inf);
     ``u = (x - x0) / c``, ``v = (y - y0) / c``, ``ic = 1 / c``."""
@@ -67,7 +70,7 @@ def _triangle_hit(ox, oy, oz, dx, dy, dz, ta, tb, x0, y0, ic, a, bu, bv):
     return math.inf
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _quad_hit(fields, item, r, s, ox, oy, oz, dx, dy, dz, ta, tb, c, ic):
     """First hit in ``[ta, tb]`` with the two triangles of quad ``(r, s)`` (else inf)."""
     h00 = fields[item, r, s]
@@ -92,7 +95,7 @@ def _quad_hit(fields, item, r, s, ox, oy, oz, dx, dy, dz, ta, tb, c, ic):
     return _half_hit(ox, oy, oz, dx, dy, dz, tm, tb, gb, x0, y0, ic, h00, h10, h01, h11)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _half_hit(ox, oy, oz, dx, dy, dz, t0, t1, g, x0, y0, ic, h00, h10, h01, h11):
     """Hit in ``[t0, t1]`` with the triangle on side ``g`` (sign of ``u - v``) of the diagonal."""
     if g >= 0.0:  # u >= v: triangle (0,0), (1,0), (1,1)
@@ -102,7 +105,7 @@ def _half_hit(ox, oy, oz, dx, dy, dz, t0, t1, g, x0, y0, ic, h00, h10, h01, h11)
     return _triangle_hit(ox, oy, oz, dx, dy, dz, t0, t1, x0, y0, ic, h00, h11 - h01, h01 - h00)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _field_hit(fields, item, ztop, c, ox, oy, oz, dx, dy, dz, ix, iy, iz):
     """Ray parameter of the first hit with the padded height field (inf when none);
     ``ix, iy, iz`` are the inverse direction components (inf for 0): divisions are slow."""
@@ -152,7 +155,7 @@ def _field_hit(fields, item, ztop, c, ox, oy, oz, dx, dy, dz, ix, iy, iz):
     return math.inf
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _box_hit(boxes, item, q, ox, oy, oz, ix, iy, iz):
     """Entry ``t >= 0`` of the ray into box ``q = [x0, y0, z0, x1, y1, z1]`` (else inf)."""
     if math.isnan(boxes[item, q, 0]):
@@ -163,7 +166,7 @@ def _box_hit(boxes, item, q, ox, oy, oz, ix, iy, iz):
     return t0 if t0 <= t1 else math.inf
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _capsule_hit(capsules, item, q, ox, oy, oz, dx, dy, dz):
     """Entry ``t >= 0`` of the ray into capsule ``q = [a, b, radius]`` (else inf)."""
     ax, ay, az = capsules[item, q, 0], capsules[item, q, 1], capsules[item, q, 2]
@@ -205,7 +208,7 @@ def _capsule_hit(capsules, item, q, ox, oy, oz, dx, dy, dz):
     return best / norm
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _cast(fields, ztop, c, origin, dirs, pixels, boxes, out, k):
     """Ray parameter of ray ``k`` of the flattened (item, pixel) list into ``out`` (inf: none);
     the height field and the boxes only (capsules: ``_finish``)."""
@@ -223,7 +226,7 @@ def _cast(fields, ztop, c, origin, dirs, pixels, boxes, out, k):
     out[item, pixels[p]] = t
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _finish(origin, dirs, pixels, capsules, near, far, out, k):
     """Nearer capsule hits, then depths outside ``[near, far]`` (and misses) become NaN.
 
@@ -243,7 +246,7 @@ def _finish(origin, dirs, pixels, capsules, near, far, out, k):
 # cast_parallel and cast_serial repeat one loop on purpose, for the reason given beside
 # step_serial/step_parallel in sandshape/sim/kernels.py: numba needs one function per execution
 # mode, and one body compiled twice shares a cache entry (numba issue #6845).
-@njit(cache=True, parallel=True, error_model="numpy")
+@_compile(parallel=True, error_model="numpy")
 def cast_parallel(fields, ztop, c, origin, dirs, pixels, boxes, capsules, near, far, out):
     """Depth images ``out`` (B, h * w), float32, of every listed pixel: all threads."""
     n = out.shape[0] * pixels.shape[0]
@@ -253,7 +256,7 @@ def cast_parallel(fields, ztop, c, origin, dirs, pixels, boxes, capsules, near, 
         _finish(origin, dirs, pixels, capsules, near, far, out, k)
 
 
-@njit(cache=True, error_model="numpy")
+@_compile(error_model="numpy")
 def cast_serial(fields, ztop, c, origin, dirs, pixels, boxes, capsules, near, far, out):
     """Same as ``cast_parallel`` on one thread (small batches: no wait for a busy core)."""
     n = out.shape[0] * pixels.shape[0]
@@ -266,7 +269,7 @@ def cast_serial(fields, ztop, c, origin, dirs, pixels, boxes, capsules, near, fa
 # -- points to cells ------------------------------------------------------------------------
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _on_robot(boxes, capsules, item, x, y, z, margin):
     for q in range(boxes.shape[1]):
         b = boxes[item, q]
@@ -292,7 +295,7 @@ def _on_robot(boxes, capsules, item, x, y, z, margin):
     return False
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _at_edge(depth, item, p, width, n_pix, d, edge_jump):
     """A 4-neighbour's depth differs by more than ``edge_jump``: a possible flying pixel."""
     v = p // width
@@ -306,7 +309,7 @@ def _at_edge(depth, item, p, width, n_pix, d, edge_jump):
     return p + width < n_pix and abs(depth[item, p + width] - d) > edge_jump
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
               edge_jump, item, heights, counts):  # fmt: skip
     rows, cols = heights.shape[1], heights.shape[2]
@@ -343,7 +346,7 @@ def _bin_item(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, 
                     heights[item, i, j] /= counts[item, i, j]
 
 
-@njit(cache=True, error_model="numpy")
+@_compile(error_model="numpy")
 def bin_points_serial(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode,
                       width, edge_jump, heights, counts):  # fmt: skip
     """Same as ``bin_points`` on one thread."""
@@ -352,7 +355,7 @@ def bin_points_serial(depth, origin, dirs, c, zmax, boxes, capsules, margin, nea
                   edge_jump, item, heights, counts)  # fmt: skip
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@_compile(parallel=True, error_model="numpy")
 def bin_points(depth, origin, dirs, c, zmax, boxes, capsules, margin, near, far, mode, width,
                edge_jump, heights, counts):  # fmt: skip
     """Bin the depth pixels of every item into cell heights (mean, min or max) and counts.
@@ -373,7 +376,7 @@ _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _splitmix(x):
     """SplitMix64 finaliser: a well-mixed 64-bit hash of ``x``."""
     z = x + _GOLDEN
@@ -382,14 +385,14 @@ def _splitmix(x):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _uniform(key, stream):
     """Uniform in (0, 1) from ``key`` and a small stream number (counter-based)."""
     z = _splitmix(key ^ (np.uint64(stream) * _MIX1))
     return ((z >> np.uint64(11)) + np.uint64(1)) * (1.0 / 9007199254740994.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@_compile(inline="always", error_model="numpy")
 def _noise_item(clean, out, item, seed, frame, width, sigma_coeff, dropout, flying, edge_jump):
     n_pix = clean.shape[1]
     base = _splitmix(seed ^ _splitmix(frame))
@@ -430,7 +433,7 @@ def _noise_item(clean, out, item, seed, frame, width, sigma_coeff, dropout, flyi
         out[item, p] = d
 
 
-@njit(cache=True, error_model="numpy")
+@_compile(error_model="numpy")
 def depth_noise(clean, out, seeds, frames, width, sigma_coeff, dropout, flying, edge_jump):
     """Noisy copy ``out`` of depth images ``clean`` (B, h * w); item b's draws depend only on
     ``seeds[b]``, ``frames[b]`` and the pixel, so batching never changes them.
@@ -446,7 +449,7 @@ def depth_noise(clean, out, seeds, frames, width, sigma_coeff, dropout, flying, 
 # -- hole filling ---------------------------------------------------------------------------
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@_compile(parallel=True, error_model="numpy")
 def harmonic_fill(heights, known, max_iter, tol):
     """Fill unknown cells with the harmonic (membrane) interpolant of the known ones.
 

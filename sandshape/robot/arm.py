@@ -25,6 +25,17 @@ from sandshape.robot.kinematics import TOOL_DOWN, UR5eKinematics
 from sandshape.robot.mujoco_model import build_mujoco
 from sandshape.sim.config import SandConfig
 
+
+def _mujoco_warning(message: str) -> None:
+    # MuJoCo prints "WARNING: ...\n\n" straight to stderr; as a Python warning it becomes the
+    # commands' one "warning: ..." line (and can be filtered like any other).
+    import warnings
+
+    warnings.warn(f"MuJoCo: {' '.join(message.split())}", RuntimeWarning, stacklevel=2)
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
+
 JOINT_KP = 400.0
 """Stiffness of the joint-space tracking controller [1/s^2] (critically damped)."""
 LIMIT_MARGIN = 1e-3

@@ -112,7 +112,8 @@ def test_the_planners_footprint_is_the_simulators(seed):
 
 
 def test_import_and_run_where_no_numba_cache_can_be_written(tmp_path):
-    """A read-only install with an unwritable home: numba cannot cache, sandshape still runs.
+    """A read-only install with an unwritable home: numba cannot cache, sandshape still runs
+    (the simulator's kernels and the perception kernels alike).
 
     Permissions cannot stop root, so the cache directories are blocked by files of the same
     names: neither the package's ``__pycache__`` nor ``~/.cache`` can become a directory.
@@ -133,6 +134,9 @@ def test_import_and_run_where_no_numba_cache_can_be_written(tmp_path):
         "sim = SandSim()\n"
         "sim.step(np.array([[0.16, 0.16, 0.05]]))\n"
         "print('in sand', bool(sim.in_sand()[0]))\n"
+        # the perception kernels too (perceive, --obs reconstructed, --robot ur5e import them)
+        "from sandshape.perception import kernels as seen\n"
+        "assert type(seen._slab._cache).__name__ == 'NullCache', 'perception cache writable'\n"
     )
     result = subprocess.run(
         [sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True
