@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,7 +73,15 @@ def _read_header(handle, name: str) -> tuple[tuple[int, ...], np.dtype, int]:
             )
         else:
             raise ValueError(f"unknown .npy format version {version}")
-    except (ValueError, SyntaxError, TypeError, OSError, EOFError, zipfile.BadZipFile) as err:
+    except (
+        ValueError,
+        SyntaxError,
+        TypeError,
+        OSError,
+        EOFError,
+        zipfile.BadZipFile,
+        zlib.error,  # a damaged compressed member
+    ) as err:
         what = f"member {name!r}" if name else "header"
         detail = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise ArrayHeaderError(f"damaged .npy {what} ({detail})") from None

@@ -9,6 +9,8 @@ the same folder and renamed into place, so an interrupted save never leaves a br
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -135,7 +137,11 @@ def check_buffer_file(path: Path) -> None:
 
     try:
         headers = {h.name: h for h in array_headers(path)}
-    except (ArrayHeaderError, OSError) as err:
+        with zipfile.ZipFile(path) as archive:  # every member's checksum, streamed
+            damaged = archive.testzip()
+        if damaged is not None:
+            raise ArrayHeaderError(f"member {damaged!r} is damaged (bad checksum)")
+    except (ArrayHeaderError, OSError, zipfile.BadZipFile, zlib.error, EOFError) as err:
         raise PolicyFileError(f"{path}: not a readable replay buffer ({err})") from None
     missing = [k for k in BUFFER_KEYS if k not in headers]
     if missing or not any(k.startswith("obs.") for k in headers):
