@@ -425,6 +425,16 @@ def test_shaping_core_refuses_nan_goals_and_complex_or_ragged_actions():
             core.check_actions(actions)
 
 
+def test_gym_env_step_refuses_ragged_and_complex_actions():
+    from sandshape.env.sand_env import SandShapingEnv
+
+    env = SandShapingEnv()
+    env.reset(seed=0)
+    for action in ([0.0, [0.1, 0.2], 0.0], np.array([0.1, 0.0, 0.0]) + 1j):
+        with pytest.raises(ConfigError, match="actions must be numbers"):
+            env.step(action)
+
+
 def test_sim_set_state_refuses_what_the_kernels_cannot_take():
     """NaN, negative and too-high heights, and footprints outside the grid (which made the next
     step read and write out of bounds in a compiled kernel: a segfault)."""

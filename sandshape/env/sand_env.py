@@ -155,7 +155,8 @@ class SandShapingEnv(gym.Env):
         return _unbatch(obs), {"goal_index": spec.goal_index, "shift": spec.shift}
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
-        obs, reward, truncated, info = self.core.step(np.asarray(action)[None])
+        # a list, not np.asarray: a ragged or complex action is then one ConfigError
+        obs, reward, truncated, info = self.core.step([action])
         return _unbatch(obs), float(reward[0]), False, bool(truncated[0]), split_info(info, 0)
 
     def render(self) -> np.ndarray | None:
