@@ -21,3 +21,38 @@ def small_goals() -> GoalSet:
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def small_policy(tmp_path_factory):
+    """``(path, actor)``: a freshly built TQC policy file (compact encoder, 32 x 32 heads)."""
+    from sandshape.env.config import EnvConfig, RewardConfig
+    from sandshape.rl.config import encoder_spec
+    from sandshape.rl.policy_file import PolicySpec, build_actor, save_policy
+
+    spec = PolicySpec(
+        "tqc",
+        encoder_spec("compact"),
+        (32, 32),
+        EnvConfig(reward=RewardConfig(shaping="progressive", movement=False)),
+    )
+    actor = build_actor(spec)
+    path = save_policy(tmp_path_factory.mktemp("policy") / "good.safetensors", actor, spec, {})
+    return path, actor
+
+
+@pytest.fixture()
+def cpu_hog():
+    """Every core kept busy by other processes, as on a loaded CI machine."""
+    import os
+    import subprocess
+    import sys
+
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        for _ in range(os.cpu_count() or 2)
+    ]
+    yield
+    for hog in hogs:
+        hog.kill()
+        hog.wait()

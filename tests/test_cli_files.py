@@ -241,19 +241,6 @@ def test_goals_check_exit_codes(tmp_path, goal_npy):
     assert runner.invoke(app, ["goals", "check", str(steep)]).exit_code == 3
 
 
-@pytest.fixture
-def cpu_hog():
-    """Both cores kept busy by another process, as on a loaded CI machine."""
-    hogs = [
-        subprocess.Popen([sys.executable, "-c", "while True: pass"])
-        for _ in range(os.cpu_count() or 2)
-    ]
-    yield
-    for hog in hogs:
-        hog.kill()
-        hog.wait()
-
-
 @pytest.mark.parametrize("delay_s", [8.0, 3.0, 1.5])
 def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s, cpu_hog):
     """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation, or while the

@@ -101,18 +101,8 @@ def test_plan_trajectory_json_is_checked_where_it_is_written(tmp_path, inputs):
     assert inputs["meta"].read_text() == "meta bytes\n"
 
 
-def test_a_policy_file_counts_as_an_input(tmp_path):
-    from sandshape.env.config import EnvConfig, RewardConfig
-    from sandshape.rl.config import encoder_spec
-    from sandshape.rl.policy_file import PolicySpec, build_actor, save_policy
-
-    spec = PolicySpec(
-        "tqc",
-        encoder_spec("compact"),
-        (32, 32),
-        EnvConfig(reward=RewardConfig(shaping="progressive", movement=False)),
-    )
-    policy = save_policy(tmp_path / "pol.safetensors", build_actor(spec), spec, {})
+def test_a_policy_file_counts_as_an_input(small_policy):
+    policy = small_policy[0]
     before = policy.read_bytes()
     for flag in ("--json", "--csv"):
         command = ["evaluate", "--method", f"bcpp,rl:{policy}", "--episodes", "1",

@@ -127,18 +127,9 @@ def test_damaged_depth_images(tmp_path, suffix, camera_files):
 # -- policy files -------------------------------------------------------------------------------
 
 
-def test_damaged_policy_files(tmp_path):
-    from sandshape.env.config import EnvConfig, RewardConfig
-    from sandshape.rl.config import encoder_spec
-    from sandshape.rl.policy_file import PolicySpec, build_actor, save_policy
-
-    spec = PolicySpec(
-        "tqc",
-        encoder_spec("compact"),
-        (32, 32),
-        EnvConfig(reward=RewardConfig(shaping="progressive", movement=False)),
-    )
-    policy = save_policy(tmp_path / "p.safetensors", build_actor(spec), spec, {})
+def test_damaged_policy_files(tmp_path, small_policy):
+    policy = tmp_path / "p.safetensors"
+    policy.write_bytes(small_policy[0].read_bytes())
     good = policy.read_bytes()
     header = 8 + int.from_bytes(good[:8], "little")  # length prefix and JSON header
     out = tmp_path / "out" / "r.json"

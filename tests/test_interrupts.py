@@ -1,6 +1,6 @@
 """SIGINT and SIGTERM, with worker processes, in evaluation and training: quick, clean, 130/143.
 
-Each command runs as its own session beside a CPU hog (``cpu_hog`` in ``test_cli_files``), so
+Each command runs as its own session beside a CPU hog (``cpu_hog`` in ``conftest``), so
 the test also sees whether any process of that session (a worker) outlives the command.
 """
 
@@ -16,19 +16,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def cpu_hog():
-    """Every core kept busy by another process, as on a loaded CI machine."""
-    hogs = [
-        subprocess.Popen([sys.executable, "-c", "while True: pass"])
-        for _ in range(os.cpu_count() or 2)
-    ]
-    yield
-    for hog in hogs:
-        hog.kill()
-        hog.wait()
 
 
 def _session_members(sid: int) -> list[int]:

@@ -155,21 +155,9 @@ def test_workers_beyond_the_cores_are_capped_with_one_warning(capsys):
 # -- policy files -------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def policy(tmp_path_factory):
-    from sandshape.env.config import EnvConfig, RewardConfig
-    from sandshape.rl.config import encoder_spec
-    from sandshape.rl.policy_file import PolicySpec, build_actor, save_policy
-
-    spec = PolicySpec(
-        "tqc",
-        encoder_spec("compact"),
-        (32, 32),
-        EnvConfig(reward=RewardConfig(shaping="progressive", movement=False)),
-    )
-    actor = build_actor(spec)
-    path = save_policy(tmp_path_factory.mktemp("pol") / "good.safetensors", actor, spec, {})
-    return path, actor
+@pytest.fixture()
+def policy(small_policy):
+    return small_policy
 
 
 def _policy_with(tmp_path, policy, edit=None, tensors=None, name="x") -> Path:
