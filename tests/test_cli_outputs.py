@@ -162,3 +162,18 @@ def test_square_brackets_in_trains_table_and_hint_survive_rich(tmp_path):
     for unit in ("[min]", "[mm]", "[%]", "[steps]"):
         assert unit in text, text
     assert f"--resume {tmp_path / '[b]' / '[red]run'}" in text
+
+
+def test_execute_report_is_strict_json():
+    """A NaN (from NaN waypoints) was written as a bare ``NaN``, which is not JSON."""
+    import json
+
+    from sandshape.commands.execute import _report_json
+    from sandshape.errors import ConfigError
+
+    assert json.loads(_report_json({"samples": 3, "duration_s": 1.5})) == {
+        "samples": 3,
+        "duration_s": 1.5,
+    }
+    with pytest.raises(ConfigError, match="non-finite tracking_error_max_mm"):
+        _report_json({"samples": 3, "tracking_error_max_mm": float("nan")})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import typer
@@ -123,9 +124,20 @@ def execute(
                 titles += ["goal", "after − goal"]
             plot_height_maps(maps, titles, paths["--plot"], config=sand)
         if out is not None:
-            write_text_atomic(paths["--out"], json.dumps(report, indent=1) + "\n")
+            write_text_atomic(paths["--out"], _report_json(report))
     if plot is not None:
         typer.echo(f"height maps written to {paths['--plot']}")  # plain: no markup, no wrap
     if out is not None:
         typer.echo(f"report written to {paths['--out']}")
     report_created(new_folders)
+
+
+def _report_json(report: dict) -> str:
+    """The report as strict JSON: a NaN or infinity (which JSON cannot hold) is an error."""
+    bad = [k for k, v in report.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        raise ConfigError(
+            f"the replay gave non-finite {', '.join(bad)}; no report written (is the "
+            "trajectory finite?)"
+        )
+    return json.dumps(report, indent=1, allow_nan=False) + "\n"
