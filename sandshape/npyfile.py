@@ -116,6 +116,8 @@ def array_headers(path: str | Path) -> list[ArrayHeader]:
                         f"{len(members)} members in the archive, above the limit of {MAX_MEMBERS}"
                     )
                 for info in members:
+                    if not info.filename.endswith(".npy"):  # np.load would read it as bytes
+                        raise ArrayHeaderError(f"member {info.filename!r} is not a NumPy array")
                     name = info.filename.removesuffix(".npy")
                     with archive.open(info) as member:
                         shape, dtype, start = _read_header(member, name)

@@ -11,6 +11,7 @@ ROOT = pathlib.Path(sandshape.__file__).parent
 LAYERS = {
     "errors": 0,
     "atomic": 0,
+    "npyfile": 0,
     "__main__": 6,
     "registry": 0,
     "options": 0,

@@ -164,7 +164,7 @@ def test_negative_seeds_are_one_line_errors(tmp_path):
         ["demo", "--seed", "-1", "--out", str(tmp_path / "d.png")],
         ["goals", "generate", "--seed", "-3", "--count", "1", "--out", str(tmp_path / "g.npz")],
     ):
-        _fails_in_one_line(runner.invoke(app, command), "--seed must be >= 0")
+        _fails_in_one_line(runner.invoke(app, command), "--seed must lie in [0, ")
 
 
 def test_absurd_sizes_name_the_limit_and_how_to_lift_it():
