@@ -164,7 +164,7 @@ def test_negative_seeds_are_one_line_errors(tmp_path):
         ["demo", "--seed", "-1", "--out", str(tmp_path / "d.png")],
         ["goals", "generate", "--seed", "-3", "--count", "1", "--out", str(tmp_path / "g.npz")],
     ):
-        _fails_in_one_line(runner.invoke(app, command), "--seed must be >= 0")
+        _fails_in_one_line(runner.invoke(app, command), "--seed must lie in [0, ")
 
 
 def test_absurd_sizes_name_the_limit_and_how_to_lift_it():
@@ -239,19 +239,6 @@ def test_goals_check_exit_codes(tmp_path, goal_npy):
     assert runner.invoke(app, ["goals", "check", "--bogus", str(goal_npy)]).exit_code == 2
     steep = _pit_file(tmp_path / "steep.npy", depth=0.01, steep=True)
     assert runner.invoke(app, ["goals", "check", str(steep)]).exit_code == 3
-
-
-@pytest.fixture
-def cpu_hog():
-    """Both cores kept busy by another process, as on a loaded CI machine."""
-    hogs = [
-        subprocess.Popen([sys.executable, "-c", "while True: pass"])
-        for _ in range(os.cpu_count() or 2)
-    ]
-    yield
-    for hog in hogs:
-        hog.kill()
-        hog.wait()
 
 
 @pytest.mark.parametrize("delay_s", [8.0, 3.0, 1.5])

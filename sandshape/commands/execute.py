@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import report_created, user_errors
 from sandshape.commands.robot_options import (
     base_position_option,
     base_yaw_option,
@@ -79,8 +80,16 @@ def execute(
             "examples/ur_rtde_servoj.py for streaming the CSV to a UR with ur_rtde)"
         )
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
+    from sandshape.atomic import (
+        Output,
+        all_or_none,
+        created_folders,
+        prepare_outputs,
+        write_text_atomic,
+    )
     from sandshape.robot.replay import dry_run_failures, replay
     from sandshape.robot.trajectory import read_trajectory
     from sandshape.sim.config import SandConfig
@@ -88,6 +97,18 @@ def execute(
     thresholds = DryRunThresholds(
         max_tracking_mm, max_torque_pct, min_wall_clearance_mm, min_camera_clearance_mm
     )
+    # Every output is checked, and its folders made, before the replay; inputs are only read.
+    paths = prepare_outputs(
+        [Output("--out", out, suffixes=(".json",)), Output("--plot", plot, kind="figure")],
+        {
+            "TRAJECTORY": trajectory,
+            "--json": meta if meta is not None else trajectory.with_suffix(".json"),
+            "--goal": goal,
+            "--extrinsics": extrinsics,
+            "--registration": registration,
+        },
+    )
+    new_folders = created_folders([paths.get("--out"), paths.get("--plot")])
     traj = read_trajectory(trajectory, meta)
     if any(v is not None for v in (registration, base_position, base_yaw, tool_length)):
         _same_placement(traj.robot, robot_config(registration, base_position, base_yaw,
@@ -136,7 +157,7 @@ def execute(
             execution_ticks=ticks,
             execution_s=ticks * tick,
         )
-    table = Table(title=f"dry run of {trajectory.name} on the simulated UR5e")
+    table = Table(title=escape(f"dry run of {trajectory.name} on the simulated UR5e"))
     table.add_column("quantity")
     table.add_column("value", justify="right")
     rows = [
@@ -167,20 +188,24 @@ def execute(
         ]
     for name, value in rows:
         table.add_row(name, value)
-    Console().print(table)
-    if plot is not None:
-        from sandshape.viz import plot_height_maps
+    console = Console()
+    console.print(table)
+    with all_or_none():  # the plot and the report, or neither
+        if plot is not None:
+            from sandshape.viz import plot_height_maps
 
-        maps, titles = [result.heights], ["after the dry run"]
-        if target is not None:
-            maps += [target.heights, result.heights - target.heights]
-            titles += ["goal", "after − goal"]
-        plot_height_maps(maps, titles, plot, config=sand)
-        Console().print(f"height maps written to {plot}")
+            maps, titles = [result.heights], ["after the dry run"]
+            if target is not None:
+                maps += [target.heights, result.heights - target.heights]
+                titles += ["goal", "after − goal"]
+            plot_height_maps(maps, titles, paths["--plot"], config=sand)
+        if out is not None:
+            write_text_atomic(paths["--out"], _report_json(report))
+    if plot is not None:
+        typer.echo(f"height maps written to {paths['--plot']}")  # plain: no markup, no wrap
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(report, indent=1) + "\n")
-        Console().print(f"report written to {out}")
+        typer.echo(f"report written to {paths['--out']}")
+    report_created(new_folders)
     if failures:
         raise DryRunFailed(f"dry run failed, do not run this on the arm: {'; '.join(failures)}")
     Console().print(
@@ -209,3 +234,14 @@ def _same_placement(planned, real) -> None:
             f"{tuple(np.round(b[:3], 4))} m, yaw {np.degrees(b[3]):.2f} deg, tool {b[4]:.4f} m: "
             "re-plan with the same --registration"
         )
+
+
+def _report_json(report: dict) -> str:
+    """The report as strict JSON: a NaN or infinity (which JSON cannot hold) is an error."""
+    bad = [k for k, v in report.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        raise ConfigError(
+            f"the replay gave non-finite {', '.join(bad)}; no report written (is the "
+            "trajectory finite?)"
+        )
+    return json.dumps(report, indent=1, allow_nan=False) + "\n"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import report_created, user_errors
 from sandshape.commands.robot_options import (
     base_position_option,
     base_yaw_option,
@@ -83,6 +83,7 @@ def perceive(
     """Rebuild the sand's height map from depth images of a camera beside the box."""
     import numpy as np
 
+    from sandshape.atomic import Output, all_or_none, atomic_write, created_folders, prepare_outputs
     from sandshape.errors import ConfigError
     from sandshape.perception import Binning, Camera, Fill, Occluders, Reconstructor
     from sandshape.perception.io import (
@@ -93,8 +94,14 @@ def perceive(
     )
     from sandshape.sim import SandConfig
 
-    if out.suffix != ".npy":
-        raise ConfigError(f"--out must be a .npy file, got {out}")
+    # Every output is checked, and its folders made, before the work; inputs are only read.
+    inputs = {f"DEPTH {i + 1}": frame for i, frame in enumerate(depth)}
+    inputs |= {"--intrinsics": intrinsics, "--extrinsics": extrinsics}
+    inputs |= {"--registration": registration}
+    paths = prepare_outputs(
+        [Output("--out", out, suffixes=(".npy",)), Output("--plot", plot, kind="figure")], inputs
+    )
+    new_folders = created_folders([paths.get("--out"), paths.get("--plot")])
     try:
         bin_mode, fill_mode = Binning(binning), Fill(fill)
     except ValueError:
@@ -102,6 +109,18 @@ def perceive(
             f"--bin must be mean, min or max and --fill constant, nearest or interpolate; got "
             f"{binning!r}, {fill!r}"
         ) from None
+    from sandshape.goals.io import MAX_GOAL_CELLS
+
+    if not (min(rows, cols) >= 1 and rows * cols <= MAX_GOAL_CELLS):
+        raise ConfigError(
+            f"--rows {rows} --cols {cols}: the grid must have 1 to {MAX_GOAL_CELLS} cells "
+            "(256 x 256)"
+        )
+    if not (edge_filter >= 0 and robot_margin >= 0):
+        raise ConfigError("--edge-filter and --robot-margin must be >= 0 m")
+    size = _triple("--tool-size", tool_size)
+    if not min(size) > 0:
+        raise ConfigError(f"--tool-size must be three sizes > 0 m, got {tool_size!r}")
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
     camera = Camera(read_intrinsics(intrinsics, rectified), read_pose(extrinsics), near, far)
     k = camera.intrinsics
@@ -113,9 +132,6 @@ def perceive(
             "--rectified for a rectified image)"
         )
     camera.box_window(sand, sand.max_height)  # raises when the box is not in view at all
-    if not (edge_filter >= 0 and robot_margin >= 0):
-        raise ConfigError("--edge-filter and --robot-margin must be >= 0 m")
-    size = _triple("--tool-size", tool_size)
     robot = Occluders.empty(1)
     if tool is not None:
         robot = Occluders.tool(np.array([_triple("--tool", tool)]), (size[0], size[1]), size[2])
@@ -135,15 +151,19 @@ def perceive(
             "(camera pose in the box frame) and the depth units"
         )
     heights = result.heights[0]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.save(out, heights)
+    with all_or_none():  # the height map and its plot, or neither
+        with atomic_write(paths["--out"]) as handle:
+            np.save(handle, heights)
+        if plot is not None:
+            _plot(paths["--plot"], image, heights, observed, sand)
     typer.echo(
-        f"wrote {out}: {rows} x {cols} cells, {int(observed.sum())} observed "
+        f"wrote {paths['--out']}: {rows} x {cols} cells, {int(observed.sum())} observed "
         f"({100.0 * observed.mean():.1f} %, the rest filled: {fill_mode.value}), heights "
         f"{heights.min() * 1000:.1f} to {heights.max() * 1000:.1f} mm"
     )
     if plot is not None:
-        typer.echo(f"wrote {_plot(plot, image, heights, observed, sand)}")
+        typer.echo(f"wrote {paths['--plot']}")
+    report_created(new_folders)
 
 
 def _triple(flag: str, text: str) -> tuple[float, float, float]:
