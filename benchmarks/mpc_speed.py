@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.evaluate.harness import episode_batch, episode_metrics, rollout
+from sandshape.episodes import episode_batch, episode_metrics, rollout
 from sandshape.goals import default_goal_set_path, load_goal_set
 from sandshape.planners import BcppStrategy
 from sandshape.planners.mpc import MpcConfig, MpcStrategy

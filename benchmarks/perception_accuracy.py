@@ -36,7 +36,7 @@ from sandshape.perception import (
     PerceptionConfig,
     ReconstructedHeights,
 )
-from sandshape.planners.base import EpisodeBatch
+from sandshape.episodes.strategy import EpisodeBatch
 from sandshape.planners.bcpp import BcppStrategy
 
 

@@ -7,7 +7,7 @@ import sandshape
 
 ROOT = pathlib.Path(sandshape.__file__).parent
 
-# sim <- goals <- env (+ perception, robot) <- planners, rl <- evaluate <- commands, cli
+# sim <- goals <- env (+ perception, robot) <- episodes <- planners, rl <- evaluate <- commands, cli
 LAYERS = {
     "errors": 0,
     "atomic": 0,
@@ -22,11 +22,9 @@ LAYERS = {
     "env": 3,
     "perception": 3,
     "robot": 3,
+    "episodes": 3.5,
     "planners": 4,
     "rl": 4,
-    # training validates with the evaluation harness: it sits above evaluate
-    "rl.train": 5.5,
-    "rl.validation": 5.5,
     "evaluate": 5,
     "commands": 6,
     "cli": 6,

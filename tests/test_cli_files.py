@@ -201,16 +201,16 @@ def test_plan_start_is_validated_and_shared_with_simulate(tmp_path, goal_npy, mo
     for start in ("0.1,0.1,-5", "0.5,0.1,0.1", "0.1,0.1,0.03"):
         result = runner.invoke(app, ["plan", str(goal_npy), "--start", start])
         _fails_in_one_line(result, "outside the workspace")
-    from sandshape.evaluate import harness
+    from sandshape.episodes import run
 
     seen = []
-    real_rollout = harness.rollout
+    real_rollout = run.rollout
 
     def spy(strategy, batch):
         seen.append(batch.ee_start.copy())
         return real_rollout(strategy, batch)
 
-    monkeypatch.setattr(harness, "rollout", spy)
+    monkeypatch.setattr(run, "rollout", spy)
     out = tmp_path / "p.json"
     result = runner.invoke(
         app, ["plan", str(goal_npy), "--start", "0.1,0.12,0.08", "--simulate", "--out", str(out)]

@@ -2,8 +2,8 @@
 
 B-CPP plans ahead: its regions, waypoints and JSON plan are printed and written, and
 ``--trajectory`` times the waypoints for the UR5e. Every method (B-CPP included) can be run on
-the goal with ``--simulate``, through the evaluation harness's rollout (so it sees exactly what
-it sees in ``sandshape evaluate``), with ``--robot`` and ``--obs`` as there.
+the goal with ``--simulate``, through the one rollout of :mod:`sandshape.episodes` (so it sees
+exactly what it sees in ``sandshape evaluate``), with ``--robot`` and ``--obs`` as there.
 """
 
 from __future__ import annotations
@@ -95,16 +95,16 @@ def plan(
     from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.env.embodiment import EMBODIMENTS
     from sandshape.env.height_source import HEIGHT_SOURCES
-    from sandshape.evaluate.methods import MethodSpec, make_strategy
+    from sandshape.episodes.methods import MethodSpec, make_strategy
     from sandshape.goals import load_goal
 
     spec = MethodSpec.parse(method)
     strategy = make_strategy(spec)
-    planned = spec.name == "bcpp"
+    planned = strategy.plans_ahead
     if not planned and not simulate:
         raise ConfigError(
             f"method {spec.label!r} acts on what it observes and has no plan to print: add "
-            "--simulate to run it (only bcpp plans ahead)"
+            "--simulate to run it (only a planner such as bcpp plans ahead)"
         )
     point = parse_point(start) if start else None
     outputs = [Output("--out", out), Output("--plot", plot, kind="figure")]
@@ -127,9 +127,7 @@ def plan(
     origin = np.array(point or (box_x / 2, box_y / 2, sand.h0 + env.start_clearance))
     console = Console()
     if planned:
-        from sandshape.planners import plan_bcpp
-
-        coverage = plan_bcpp(target.heights, target.mask(), origin, sand, strategy.config)
+        coverage = strategy.plan(target.heights, target.mask(), origin, sand)
         _print_plan(coverage, goal, target, env, console)
         if trajectory is not None:  # before any file: an unreachable waypoint writes nothing
             _export(origin, coverage.waypoints, paths["--trajectory"], console)
@@ -186,19 +184,19 @@ def _export(start, waypoints, path: Path, console) -> None:
 def _simulate(label, strategy, target, env, origin, paths, console, planned) -> None:
     import numpy as np
 
-    from sandshape.evaluate.harness import episode_metrics, rollout
-    from sandshape.planners.base import EpisodeBatch
+    from sandshape.env.embodiment import EMBODIMENTS
+    from sandshape.episodes.draw import make_batch
+    from sandshape.episodes.metrics import episode_metrics
+    from sandshape.episodes.run import rollout
 
-    batch = EpisodeBatch(
-        target.heights[None], target.mask()[None], origin[None], env, (np.random.default_rng(0),)
-    )
+    batch = make_batch(target.heights[None], origin[None], env, (np.random.default_rng(0),))
     result = rollout(strategy, batch)
     values = episode_metrics(batch, result)
     steps = int(result.horizon[0])
     tool = result.tool[0, : steps + 1]
     tracking = (
         f", tracking error {values['tracking_error_mm'][0]:.3f} mm"
-        if env.robot != "kinematic"
+        if EMBODIMENTS.load(env.robot).tracks_error
         else ""
     )
     console.print(

@@ -38,7 +38,8 @@ def train(
     demonstrator: str = typer.Option(
         None,
         "--demonstrator",
-        help="Planner that demonstrates: bcpp, or mpc with options, e.g. mpc:preset=fast.",
+        help="Planner that demonstrates, as a method spec (default bcpp:tool_depth=lowest), e.g. "
+        "mpc:preset=fast.",
     ),
     demo_noise: float = typer.Option(
         None, "--demo-noise", help="Std of the noise on half the demonstrations' actions."
@@ -99,19 +100,21 @@ def train(
     _print_result(console, result)
 
 
+_FORMATS = {"height_diff_mm": ".2f", "changed_pct": ".1f", "execution_steps": ".1f"}
+"""How many digits each metric shows in the validation table."""
+
+
 def _print_result(console, result) -> None:
+    from rich.markup import escape
     from rich.table import Table
 
+    from sandshape.episodes.metrics import METRICS, PAPER_METRICS
+
     table = Table(title="validation (held-out training goals)")
-    for column in (
-        "steps",
-        "updates",
-        "wall [min]",
-        "Height Diff [mm]",
-        "Changed [%]",
-        "Execution [steps]",
-    ):
-        table.add_column(column, justify="right")
+    headings = [METRICS[name].heading for name in PAPER_METRICS]
+    for column in ("steps", "updates", "wall [min]", *headings):
+        # escaped: rich would read the units "[mm]" as markup tags and drop them
+        table.add_column(escape(column), justify="right")
     rows = [("B-CPP", "", "", result.reference)] if result.reference else []
     rows += [
         (str(h["steps"]), str(h["updates"]), f"{h['wall_time_s'] / 60:.1f}", h)
@@ -122,9 +125,7 @@ def _print_result(console, result) -> None:
             steps,
             updates,
             wall,
-            f"{m['height_diff_mm']:.2f}",
-            f"{m['changed_pct']:.1f}",
-            f"{m['execution_steps']:.1f}",
+            *(f"{m[name]:{_FORMATS[name]}}" for name in PAPER_METRICS),
         )
     console.print(table)
     state = "interrupted, saved" if result.interrupted else "done"

@@ -27,7 +27,13 @@ if TYPE_CHECKING:
 
 @runtime_checkable
 class Embodiment(Protocol):
-    """Moves the tools of B boxes. Positions are the tool's bottom centre, box frame [m]."""
+    """Moves the tools of B boxes. Positions are the tool's bottom centre, box frame [m].
+
+    ``tracks_error`` declares whether the tool can miss its commands (an arm with dynamics);
+    then :meth:`info` reports ``tracking_error_m``.
+    """
+
+    tracks_error: bool = False
 
     def reset(self, sim: SandSim, start: np.ndarray, index: np.ndarray) -> np.ndarray:
         """Place the tools of the restarted boxes ``index`` (``(n,)``) at ``start`` ``(n, 3)``.

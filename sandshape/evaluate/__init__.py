@@ -1,7 +1,6 @@
 """Evaluation: the paper's metrics, paired episodes for every method, statistics and reports."""
 
-from sandshape.evaluate.harness import EvalConfig, Evaluation, MethodResult, evaluate
-from sandshape.evaluate.methods import (
+from sandshape.episodes.methods import (
     METHODS,
     MethodSpec,
     make_strategy,
@@ -9,6 +8,7 @@ from sandshape.evaluate.methods import (
     parse_methods,
     register_method,
 )
+from sandshape.evaluate.harness import EvalConfig, Evaluation, MethodResult, evaluate
 
 __all__ = [
     "METHODS",

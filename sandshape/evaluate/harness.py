@@ -7,35 +7,28 @@ import os
 import signal
 import threading
 import time
-import zlib
 from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from multiprocessing import get_context
 
 import numpy as np
 
 from sandshape.env.config import EnvConfig, is_integer
-from sandshape.env.core import ShapingCore
 from sandshape.env.embodiment import EMBODIMENTS
-from sandshape.env.episodes import check_goals, paired_episode, placed_goal
-from sandshape.env.height_source import HEIGHT_SOURCES, HeightSource
-from sandshape.env.rewards import shaping_distance
+from sandshape.env.episodes import check_goals
+from sandshape.env.height_source import HEIGHT_SOURCES
+from sandshape.episodes.draw import paired_episodes
+from sandshape.episodes.methods import MethodSpec, check_methods, make_strategy, parse_methods
+from sandshape.episodes.metrics import PAPER_METRICS, episode_metrics
+from sandshape.episodes.run import rollout
 from sandshape.errors import ConfigError
-from sandshape.evaluate import metrics
-from sandshape.evaluate.methods import MethodSpec, check_methods, make_strategy, parse_methods
-from sandshape.evaluate.mismatch import MismatchConfig, episode_world
-from sandshape.goals import GoalSet, goal_mask, sand_config_for
-from sandshape.planners.base import EpisodeBatch, Strategy
-from sandshape.sim.config import SandConfig
+from sandshape.evaluate.mismatch import MismatchConfig, mismatched_rollout
+from sandshape.goals import GoalSet, sand_config_for
 
-METRIC_NAMES = ("height_diff_mm", "changed_pct", "execution_steps")
-
-#: Key of the height source's random stream: the same for every method, so a noisy sensor is
-#: paired across methods like the goal, placement and start.
-HEIGHT_SOURCE_KEY = zlib.crc32(b"height_source")
+METRIC_NAMES = PAPER_METRICS
 
 
 @dataclass(frozen=True)
@@ -106,196 +99,6 @@ class Evaluation:
     env_config: EnvConfig | None = None
 
 
-def method_rng_key(method: str) -> int:
-    """A stable integer for a method name (Python's ``hash`` is salted per process)."""
-    return zlib.crc32(method.encode())
-
-
-@dataclass
-class Rollout:
-    """How B episodes of one strategy ended."""
-
-    final: np.ndarray
-    """``(B, H, W)`` heights at each episode's last step [m]."""
-    in_sand: np.ndarray
-    """``(B, T)`` bool, tool immersed in the sand after each step."""
-    horizon: np.ndarray
-    """``(B,)`` episode lengths [steps]."""
-    tool: np.ndarray
-    """``(B, T + 1, 3)`` tool positions at the start and after each step [m]; past an
-    episode's length, where its idle tool rests."""
-    tracking_error: np.ndarray
-    """``(B,)`` mean over each episode's steps of the embodiment's ``tracking_error_m`` [m];
-    0 where it reports none (the kinematic tool)."""
-    start: np.ndarray
-    """``(B, H, W)`` heights at the start [m]."""
-
-
-def rollout(
-    strategy: Strategy,
-    batch: EpisodeBatch,
-    sensor_rngs: Sequence[np.random.Generator] | None = None,
-    height_source: HeightSource | None = None,
-    sand: SandConfig | None = None,
-    start_heights: np.ndarray | None = None,
-) -> Rollout:
-    """Run a strategy on a batch of episodes: start, reset, act until each horizon, or until
-    the strategy reports the episode :meth:`~sandshape.planners.base.Strategy.finished`.
-
-    Parameters
-    ----------
-    strategy : Strategy
-        The method.
-    batch : EpisodeBatch
-        Goals, starts, settings and the method's own generators.
-    sensor_rngs : sequence of numpy.random.Generator, optional
-        One per episode for the height source (see :func:`sensor_rngs`); default fixed ones.
-    height_source : HeightSource, optional
-        Default built from ``batch.config.height_source``.
-    sand : SandConfig, optional
-        The true sand model, replacing ``batch.config.sand`` (model mismatch); the strategy
-        still sees ``batch.config``.
-    start_heights : numpy.ndarray, optional
-        ``(B, H, W)`` start bed [m] replacing the flat one (model mismatch).
-    """
-    batch = batch.with_start(strategy.start_positions(batch))
-    env_config = replace(batch.config, max_steps=np.iinfo(np.int32).max)
-    if sand is not None:
-        env_config = replace(env_config, sand=sand)
-    core = ShapingCore(env_config, batch.size, height_source)
-    obs = core.reset(batch.goals, batch.ee_start, rngs=sensor_rngs)
-    if start_heights is not None:
-        # the tool starts above the sand, so the bed can be swapped under it
-        core.sim.set_state(replace(core.sim.get_state(), heights=start_heights))
-        obs = core.observe()
-    start = core.sim.heights.copy()
-    # a read-only handle on the true sand: copies only, a strategy cannot change it
-    strategy.bind_sim(core.sim.get_state)
-    strategy.reset(batch, obs)
-    horizon = np.array(strategy.horizon, dtype=np.int64)
-    longest = int(horizon.max(initial=0))
-    in_sand = np.zeros((batch.size, longest), dtype=bool)
-    tool = np.empty((batch.size, longest + 1, 3))
-    tool[:, 0] = core.ee_pos
-    tracking = np.zeros(batch.size)
-    final = core.sim.heights.copy()
-    for t in range(longest):
-        actions = strategy.act(obs)
-        done = np.asarray(strategy.finished(), dtype=bool) & (horizon > t)
-        horizon[done] = t  # completed before this step: its heights now are its final ones
-        final[done] = core.sim.heights[done]
-        if (horizon <= t).all():
-            break
-        actions[t >= horizon] = 0.0
-        obs, _, _, info = core.step(actions)
-        in_sand[:, t] = info["immersed"]
-        tool[:, t + 1] = core.ee_pos
-        tracking += np.where(t < horizon, info.get("tracking_error_m", 0.0), 0.0)
-        ending = horizon == t + 1
-        final[ending] = core.sim.heights[ending]
-    last = int(horizon.max(initial=0))
-    tracking /= np.maximum(horizon, 1)
-    return Rollout(final, in_sand[:, :last], horizon, tool[:, : last + 1], tracking, start)
-
-
-def _take(batch: EpisodeBatch, index: np.ndarray) -> EpisodeBatch:
-    return EpisodeBatch(
-        batch.goals[index],
-        batch.goal_masks[index],
-        batch.ee_start[index],
-        batch.config,
-        tuple(batch.rngs[i] for i in index),
-    )
-
-
-def mismatched_rollout(
-    strategy: Strategy,
-    batch: EpisodeBatch,
-    episodes: np.ndarray,
-    seed: int,
-    mismatch: MismatchConfig,
-) -> Rollout:
-    """:func:`rollout` on each episode's perturbed sand; episodes that share one sand model
-    (the perturbation signs) run as one batch."""
-    worlds = [episode_world(seed, int(k), batch.config.sand, mismatch) for k in episodes]
-    beds = np.stack([bed for _, bed in worlds])
-    sensors = sensor_rngs(seed, episodes)
-    groups: dict = {}
-    for i, (sand, _) in enumerate(worlds):
-        groups.setdefault(sand, []).append(i)
-    parts = []
-    for sand, members in groups.items():
-        idx = np.array(members)
-        part = rollout(
-            strategy, _take(batch, idx), [sensors[i] for i in idx], None, sand, beds[idx]
-        )
-        parts.append((idx, part))
-    longest = max(part.in_sand.shape[1] for _, part in parts)
-    final, start = np.empty_like(batch.goals), np.empty_like(batch.goals)
-    in_sand = np.zeros((batch.size, longest), dtype=bool)
-    tool = np.empty((batch.size, longest + 1, 3))
-    horizon = np.zeros(batch.size, dtype=np.int64)
-    tracking = np.zeros(batch.size)
-    for idx, part in parts:
-        final[idx], start[idx], horizon[idx] = part.final, part.start, part.horizon
-        tracking[idx] = part.tracking_error
-        steps = part.in_sand.shape[1]
-        in_sand[idx, :steps] = part.in_sand
-        tool[idx, : steps + 1] = part.tool
-        tool[idx, steps + 1 :] = part.tool[:, -1:]  # the idle tool rests where it ended
-    return Rollout(final, in_sand, horizon, tool, tracking, start)
-
-
-def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarray]:
-    """The paper's metrics and the final ``d_hat`` of each episode."""
-    h0 = batch.config.sand.h0
-    return {
-        "height_diff_mm": metrics.height_diff_mm(batch.goals, result.final, batch.goal_masks),
-        # changed from the start bed (flat at h0 unless the bed is perturbed)
-        "changed_pct": metrics.changed_percent(result.final, batch.goal_masks, result.start),
-        "changed_1mm_pct": metrics.changed_percent(
-            result.final, batch.goal_masks, result.start, metrics.COARSE_CHANGED_TOL
-        ),
-        "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
-        "steps": result.horizon,
-        "d_hat_mm": shaping_distance(batch.goals, result.final, h0),
-        "tracking_error_mm": result.tracking_error * 1000.0,
-    }
-
-
-def sensor_rngs(seed: int, episodes: np.ndarray) -> list[np.random.Generator]:
-    """The height source's generators of paired episodes ``episodes``: the same for every method."""
-    return [np.random.default_rng([seed, int(k), HEIGHT_SOURCE_KEY]) for k in episodes]
-
-
-def episode_batch(
-    method: MethodSpec | str,
-    goals: GoalSet,
-    episodes: np.ndarray,
-    seed: int,
-    env_config: EnvConfig,
-    specs: Sequence | None = None,
-) -> EpisodeBatch:
-    """The paired episodes ``episodes`` of an evaluation with ``seed``, as ``method`` gets them.
-
-    ``specs`` are their draws from :func:`~sandshape.env.episodes.paired_episode`, when the
-    caller has them already.
-    """
-    spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
-    if specs is None:
-        specs = [paired_episode(seed, int(k), len(goals), env_config) for k in episodes]
-    placed = np.stack([placed_goal(goals, s, env_config) for s in specs])
-    key = method_rng_key(spec.label)
-    rngs = tuple(np.random.default_rng([seed, int(k), key]) for k in episodes)
-    return EpisodeBatch(
-        placed,
-        goal_mask(placed, env_config.sand.h0),
-        np.stack([s.ee_start for s in specs]),
-        env_config,
-        rngs,
-    )
-
-
 def run_episodes(
     method: MethodSpec | str,
     goals: GoalSet,
@@ -306,24 +109,25 @@ def run_episodes(
     """Run ``method`` on the given paired episode indices as one batch."""
     start_time = time.perf_counter()
     spec = method if isinstance(method, MethodSpec) else MethodSpec.parse(method)
-    specs = [paired_episode(config.seed, int(k), len(goals), env_config) for k in episodes]
-    batch = episode_batch(spec, goals, episodes, config.seed, env_config, specs)
-    placed = batch.goals
+    drawn = paired_episodes(spec, goals, episodes, config.seed, env_config)
+    batch = drawn.batch
     if config.mismatch is None:
-        result = rollout(make_strategy(spec), batch, sensor_rngs(config.seed, episodes))
+        result = rollout(make_strategy(spec), batch, drawn.sensor_rngs)
     else:
         result = mismatched_rollout(
-            make_strategy(spec), batch, episodes, config.seed, config.mismatch
+            make_strategy(spec), batch, drawn.episodes, config.seed, config.mismatch
         )
     elapsed = time.perf_counter() - start_time
     values = {
-        "episode": np.asarray(episodes, dtype=np.int64),
-        "goal_index": np.array([s.goal_index for s in specs], dtype=np.int64),
+        "episode": drawn.episodes,
+        "goal_index": drawn.goal_index,
         **episode_metrics(batch, result),
         "runtime_s": np.full(len(episodes), elapsed / max(len(episodes), 1)),
     }
     snapshots = {
-        int(k): (placed[i], result.final[i]) for i, k in enumerate(episodes) if k < config.snapshots
+        int(k): (batch.goals[i], result.final[i])
+        for i, k in enumerate(episodes)
+        if k < config.snapshots
     }
     return MethodResult(spec.label, values, snapshots, elapsed)
 
@@ -459,7 +263,7 @@ def evaluate(
     Parameters
     ----------
     methods : str, MethodSpec or a sequence of them
-        Methods (see :func:`~sandshape.evaluate.methods.parse_methods` for the text form, e.g.
+        Methods (see :func:`~sandshape.episodes.methods.parse_methods` for the text form, e.g.
         ``"bcpp,rand"`` or ``"bcpp:tool_depth=lowest;rl:policy.zip"``); the first is the
         reference of the tests. Results are keyed by each method's ``label``.
     goals : GoalSet

@@ -15,6 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sandshape.episodes.draw import sensor_rngs
+from sandshape.episodes.run import Rollout, rollout
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
 from sandshape.sim.config import SandConfig
 
@@ -95,3 +98,51 @@ def episode_world(
     """The perturbed sand and start bed of episode ``episode``, the same for every method."""
     rng = np.random.default_rng([seed, episode, MISMATCH_KEY])
     return perturb_sand(config, rng, mismatch), noisy_bed(config, rng, mismatch)
+
+
+def _take(batch: EpisodeBatch, index: np.ndarray) -> EpisodeBatch:
+    return EpisodeBatch(
+        batch.goals[index],
+        batch.goal_masks[index],
+        batch.ee_start[index],
+        batch.config,
+        tuple(batch.rngs[i] for i in index),
+    )
+
+
+def mismatched_rollout(
+    strategy: Strategy,
+    batch: EpisodeBatch,
+    episodes: np.ndarray,
+    seed: int,
+    mismatch: MismatchConfig,
+) -> Rollout:
+    """:func:`~sandshape.episodes.run.rollout` on each episode's perturbed sand; episodes that
+    share one sand model (the perturbation signs) run as one batch."""
+    worlds = [episode_world(seed, int(k), batch.config.sand, mismatch) for k in episodes]
+    beds = np.stack([bed for _, bed in worlds])
+    sensors = sensor_rngs(seed, episodes)
+    groups: dict = {}
+    for i, (sand, _) in enumerate(worlds):
+        groups.setdefault(sand, []).append(i)
+    parts = []
+    for sand, members in groups.items():
+        idx = np.array(members)
+        part = rollout(
+            strategy, _take(batch, idx), [sensors[i] for i in idx], None, sand, beds[idx]
+        )
+        parts.append((idx, part))
+    longest = max(part.in_sand.shape[1] for _, part in parts)
+    final, start = np.empty_like(batch.goals), np.empty_like(batch.goals)
+    in_sand = np.zeros((batch.size, longest), dtype=bool)
+    tool = np.empty((batch.size, longest + 1, 3))
+    horizon = np.zeros(batch.size, dtype=np.int64)
+    tracking = np.zeros(batch.size)
+    for idx, part in parts:
+        final[idx], start[idx], horizon[idx] = part.final, part.start, part.horizon
+        tracking[idx] = part.tracking_error
+        steps = part.in_sand.shape[1]
+        in_sand[idx, :steps] = part.in_sand
+        tool[idx, : steps + 1] = part.tool
+        tool[idx, steps + 1 :] = part.tool[:, -1:]  # the idle tool rests where it ended
+    return Rollout(final, in_sand, horizon, tool, tracking, start)

@@ -10,16 +10,13 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.atomic import atomic_write, real_path, write_text_atomic
-from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
+from sandshape.episodes.metrics import METRICS, PAPER_METRICS
+from sandshape.evaluate.harness import Evaluation
 from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
 
-METRIC_LABELS = {
-    "height_diff_mm": "Height Diff [mm]",
-    "changed_pct": "Changed [%]",
-    "execution_steps": "Execution [steps]",
-}
-
-TRACKING_LABEL = "Tracking error [mm]"
+METRIC_NAMES = PAPER_METRICS
+METRIC_LABELS = {name: METRICS[name].heading for name in PAPER_METRICS}
+TRACKING_LABEL = METRICS["tracking_error_mm"].heading
 
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:

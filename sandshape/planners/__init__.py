@@ -1,6 +1,6 @@
-"""Strategies: every method implements :class:`~sandshape.planners.base.Strategy`."""
+"""Strategies: every method implements :class:`~sandshape.episodes.strategy.Strategy`."""
 
-from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.planners.bcpp import BcppConfig, BcppStrategy, CoveragePlan, plan_bcpp
 from sandshape.planners.random import RandConfig, RandomStrategy
 

@@ -17,8 +17,9 @@ import numpy as np
 from scipy import ndimage
 
 from sandshape.env.config import EnvConfig
+from sandshape.env.embodiment import EMBODIMENTS
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
-from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.boustrophedon import BoustrophedonCell, decompose
 from sandshape.planners.follower import WaypointFollower, steps_to_follow
 from sandshape.sim.config import SandConfig
@@ -299,6 +300,8 @@ class BcppStrategy(Strategy):
 
     name = "bcpp"
     config_class = BcppConfig
+    demonstrates = True
+    plans_ahead = True
 
     def __init__(self, config: BcppConfig | None = None) -> None:
         super().__init__()
@@ -314,9 +317,15 @@ class BcppStrategy(Strategy):
         ]
         self._follower = WaypointFollower([p.waypoints for p in self.plans], env)
         steps = np.array([p.expected_steps(env.max_delta) for p in self.plans], dtype=np.int64)
-        if env.robot != "kinematic":
+        if EMBODIMENTS.load(env.robot).tracks_error:  # an arm lags its commands
             steps = np.ceil(steps * self.config.slack).astype(np.int64)
         self.horizon = steps
+
+    def plan(
+        self, goal: np.ndarray, mask: np.ndarray, start: np.ndarray, sand: SandConfig
+    ) -> CoveragePlan:
+        """The coverage plan of one goal ``(H, W)`` [m] from ``start`` ``(3,)`` [m]."""
+        return plan_bcpp(goal, mask, start, sand, self.config)
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         return self._follower.act(obs)

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
-from sandshape.planners.base import EpisodeBatch, Strategy
 
 
 @dataclass(frozen=True)

@@ -134,8 +134,9 @@ class TrainConfig:
     demos : int
         Episodes of planner demonstrations kept in a reserved part of the replay buffer.
     demonstrator : str
-        The planner that demonstrates, as a method spec: "bcpp" (with ``demo_tool_depth``) or
-        "mpc" with options, e.g. "mpc:preset=fast" (see
+        The planner that demonstrates, as a method spec, e.g. "bcpp:tool_depth=lowest" (the
+        default: "lowest" reaches every covered cell and leaves the smallest Height Diff of the
+        three depth rules on the training goals) or "mpc:preset=fast" (see
         :func:`sandshape.rl.demos.make_demonstrator`).
     bc_steps : int
         Behaviour-cloning gradient steps of the actor on the demonstrations before RL.
@@ -149,9 +150,6 @@ class TrainConfig:
         Cloning steps of the actor on the demonstrations per VecEnv step during RL (0: none):
         without them off-policy updates pull a cloned actor away from the demonstrator
         within a thousand updates, long before the critic is good enough to improve on it.
-    demo_tool_depth : str
-        B-CPP's tool depth rule for plain "bcpp" demonstrations ("lowest" reaches every covered cell
-        and leaves the smallest Height Diff of the three on the training goals).
     demo_noise : float
         Std of the noise on the executed actions of half of the demonstration episodes.
     critic_warmup : int
@@ -189,13 +187,12 @@ class TrainConfig:
     reward_scale: float = 0.01
     torch_threads: int = 1
     demos: int = 0
-    demonstrator: str = "bcpp"
+    demonstrator: str = "bcpp:tool_depth=lowest"
     bc_steps: int = 0
     bc_batch_size: int = 512
     bc_learning_rate: float = 1e-3
     bc_eval_every: int = 2000
     bc_regularise: int = 1
-    demo_tool_depth: str = "lowest"
     demo_noise: float = 0.0
     critic_warmup: int = 0
     eval_every: int = 20_000
@@ -205,16 +202,10 @@ class TrainConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         reward = "progressive" if self.reward == "prog" else self.reward
-        from sandshape.planners.bcpp import ToolDepth
-
         try:
             object.__setattr__(self, "reward", ShapingReward(reward).value)
-            ToolDepth(self.demo_tool_depth)
         except ValueError:
-            raise ConfigError(
-                f"unknown reward {self.reward!r} (delta, prog) or demonstration tool depth "
-                f"{self.demo_tool_depth!r} (mean, lowest, highest)"
-            ) from None
+            raise ConfigError(f"unknown reward {self.reward!r} (delta, prog)") from None
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
         encoder_spec(self.encoder)
@@ -257,6 +248,11 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        data = dict(data)
+        depth = data.pop("demo_tool_depth", None)
+        if depth is not None and data.get("demonstrator", "bcpp") == "bcpp":
+            # files written before the option moved into the method spec
+            data["demonstrator"] = f"bcpp:tool_depth={depth}"
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:

@@ -4,11 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-LABELS = {
-    "height_diff_mm": "Height Diff [mm]",
-    "changed_pct": "Changed [%]",
-    "execution_steps": "Execution [steps]",
-}
+from sandshape.episodes.metrics import METRICS, PAPER_METRICS
+
+LABELS = {name: METRICS[name].heading for name in PAPER_METRICS}
 
 
 def plot_learning_curve(

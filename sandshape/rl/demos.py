@@ -1,5 +1,5 @@
 """Planner demonstrations (B-CPP or MPC) in the training environment, written straight into a
-replay buffer."""
+replay buffer through the rollout's ``on_step`` hook."""
 
 from __future__ import annotations
 
@@ -8,50 +8,29 @@ from dataclasses import dataclass
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.env.core import ShapingCore
-from sandshape.env.episodes import placed_goal, sample_episode
+from sandshape.episodes.draw import sampled_batch
+from sandshape.episodes.methods import MethodSpec, make_strategy
+from sandshape.episodes.run import Step, rollout
+from sandshape.episodes.strategy import LIFT, Strategy
 from sandshape.errors import ConfigError
-from sandshape.goals import GoalSet, goal_mask
-from sandshape.options import config_from_options
-from sandshape.planners.base import EpisodeBatch, Strategy
-from sandshape.planners.bcpp import BcppConfig, BcppStrategy
-from sandshape.registry import Registry
-
-LIFT = np.array([0.0, 0.0, 1.0])
-"""The demonstrator's action once its plan is done: straight up, out of the sand."""
+from sandshape.goals import GoalSet
 
 
-DEMONSTRATORS = Registry(
-    "demonstrator",
-    {
-        "bcpp": "sandshape.planners.bcpp:BcppStrategy",
-        "mpc": "sandshape.planners.mpc:MpcStrategy",
-    },
-)
-"""Planners that can demonstrate, by name (the same names as ``--method``)."""
-
-
-def make_demonstrator(spec: str, planner_config: BcppConfig | None = None) -> Strategy:
-    """The demonstrator of ``spec``: ``name`` or ``name:key=value,...`` (e.g. ``mpc:preset=fast``).
-
-    ``planner_config`` is B-CPP's configuration when ``spec`` is a plain ``bcpp``.
+def make_demonstrator(spec: str | MethodSpec) -> Strategy:
+    """The demonstrator of method ``spec`` (e.g. ``bcpp:tool_depth=lowest``, ``mpc:preset=fast``).
 
     Raises
     ------
     ConfigError
-        For an unknown planner, an unknown option or a bad option value.
+        For an unknown method, one that cannot demonstrate (its class does not set
+        ``demonstrates``), an unknown option or a bad option value.
     """
-    name, _, rest = spec.strip().partition(":")
-    options = []
-    for item in filter(None, (part.strip() for part in rest.split(","))):
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise ConfigError(f"demonstrator option {item!r} in {spec!r} is not key=value")
-        options.append((key.strip().lower(), value.strip()))
-    cls = DEMONSTRATORS.load(name)
-    if cls is BcppStrategy and not options and planner_config is not None:
-        return BcppStrategy(planner_config)
-    return cls(config_from_options(cls.config_class, options, f"demonstrator {name!r}"))
+    strategy = make_strategy(spec)
+    if not strategy.demonstrates:
+        raise ConfigError(
+            f"method {strategy.name!r} cannot demonstrate; use a planner such as bcpp or mpc"
+        )
+    return strategy
 
 
 @dataclass(frozen=True)
@@ -71,7 +50,6 @@ def collect_demonstrations(
     episodes: int,
     rng: np.random.Generator,
     reward_scale: float = 1.0,
-    planner_config: BcppConfig | None = None,
     noise: float = 0.0,
     noisy_share: float = 0.5,
     demonstrator: str = "bcpp",
@@ -80,56 +58,62 @@ def collect_demonstrations(
     """Run a planner for whole 40-step episodes of the training environment into ``buffer``.
 
     Episodes are drawn like the VecEnv draws them (goal, shift, start in the start cuboid).
-    ``demonstrator`` names the planner (:func:`make_demonstrator`; ``planner_config`` sets
-    plain ``bcpp``). B-CPP follows its plan and then lifts the tool for the rest of the
-    horizon; MPC plans every step on the true state of the demonstration boxes (it is bound
-    to their simulator) and holds the tool out of the sand once it has stopped. Either way
-    the demonstrations show an episode's end too. In a share ``noisy_share`` of the episodes the
-    executed action carries Gaussian noise of std ``noise`` while the stored label stays the
-    planner's own (corrective) action, so that cloning sees states off the planner's path
-    (DART, Laskey et al. 2017). ``buffer`` advances one row of ``n_envs``
-    transitions per step, as it does in training; ``episodes`` rounds up to whole rows.
-    ``progress``, if given, is called with the episodes done after each row.
+    ``demonstrator`` names the planner (:func:`make_demonstrator`). B-CPP follows its plan and
+    then lifts the tool for the rest of the horizon; MPC plans every step on the true state of
+    the demonstration boxes (it is bound to their simulator) and holds the tool out of the sand
+    once it has stopped. Either way the demonstrations show an episode's end too. In a share
+    ``noisy_share`` of the episodes the executed action carries Gaussian noise of std ``noise``
+    while the stored label stays the planner's own (corrective) action, so that cloning sees
+    states off the planner's path (DART, Laskey et al. 2017). ``buffer`` advances one row of
+    ``n_envs`` transitions per step, as it does in training; ``episodes`` rounds up to whole
+    rows. ``progress``, if given, is called with the episodes done after each row.
     """
     n_envs = buffer.n_envs
     rounds = -(-episodes // n_envs)
     returns = []
     for _ in range(rounds):
-        specs = [sample_episode(rng, len(goals), env_config) for _ in range(n_envs)]
-        placed = np.stack([placed_goal(goals, spec, env_config) for spec in specs])
-        starts = np.stack([spec.ee_start for spec in specs])
-        core = ShapingCore(env_config, n_envs)
-        obs = core.reset(placed, starts)
-        rngs = tuple(np.random.default_rng(rng.integers(2**63)) for _ in range(n_envs))
-        masks = goal_mask(placed, env_config.sand.h0)
-        batch = EpisodeBatch(placed, masks, starts, env_config, rngs)
-        planner = make_demonstrator(demonstrator, planner_config)
-        # planners that plan on the true sand (MPC) read the demonstration boxes themselves
-        planner.bind_sim(core.sim.get_state)
-        planner.reset(batch, obs)
-        total = np.zeros(n_envs)
-        sigma = np.where(rng.uniform(size=n_envs) < noisy_share, noise, 0.0)[:, None]
-        for t in range(env_config.max_steps):
-            labels = planner.act(obs)
-            labels[t >= planner.horizon] = LIFT
-            executed = np.clip(labels + sigma * rng.standard_normal((n_envs, 3)), -1.0, 1.0)
-            next_obs, reward, truncated, _ = core.step(executed)
-            reward = reward * reward_scale
-            total += reward
-            infos = [{"TimeLimit.truncated": bool(done)} for done in truncated]
-            buffer.add_demonstration(
-                obs,
-                next_obs,
-                executed.astype(np.float32),
-                labels.astype(np.float32),
-                reward,
-                truncated,
-                infos,
-            )
-            obs = next_obs
-        returns.append(total)
+        planner = make_demonstrator(demonstrator)
+        returns.append(
+            _demonstrate(planner, buffer, goals, env_config, rng, reward_scale, noise, noisy_share)
+        )
         if progress is not None:
             progress(len(returns) * n_envs)
-    return DemoStats(
-        rounds * n_envs, rounds * n_envs * env_config.max_steps, float(np.mean(returns))
-    )
+    transitions = rounds * n_envs * env_config.max_steps
+    return DemoStats(rounds * n_envs, transitions, float(np.mean(returns)))
+
+
+def _demonstrate(
+    planner: Strategy,
+    buffer,
+    goals: GoalSet,
+    env_config: EnvConfig,
+    rng: np.random.Generator,
+    reward_scale: float,
+    noise: float,
+    noisy_share: float,
+) -> np.ndarray:
+    """One row of ``buffer.n_envs`` demonstration episodes into ``buffer``; their returns."""
+    n_envs, length = buffer.n_envs, env_config.max_steps
+    batch = sampled_batch(rng, goals, n_envs, env_config)
+    sigma = np.where(rng.uniform(size=n_envs) < noisy_share, noise, 0.0)[:, None]
+    total = np.zeros(n_envs)
+
+    def explore(t: int, labels: np.ndarray) -> np.ndarray:
+        return np.clip(labels + sigma * rng.standard_normal((n_envs, 3)), -1.0, 1.0)
+
+    def record(step: Step) -> None:
+        reward = step.reward * reward_scale
+        total[:] += reward
+        truncated = np.full(n_envs, step.t + 1 >= length)
+        buffer.add_demonstration(
+            step.obs,
+            step.next_obs,
+            step.executed.astype(np.float32),
+            step.actions.astype(np.float32),
+            reward,
+            truncated,
+            [{"TimeLimit.truncated": bool(done)} for done in truncated],
+        )
+
+    rollout(planner, batch, length=length, idle_action=LIFT, explore=explore, on_step=record)
+    return total

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
-from sandshape.planners.base import EpisodeBatch, Strategy
 
 DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "default.safetensors"
 """The policy shipped with sandshape (``--method rl``)."""

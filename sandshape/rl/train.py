@@ -28,9 +28,10 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from sandshape.atomic import write_text_atomic
 from sandshape.env import SandShapingVecEnv
 from sandshape.env.sand_env import load_default_goals
+from sandshape.episodes.metrics import PAPER_METRICS
 from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet
-from sandshape.planners.bcpp import BcppConfig, BcppStrategy
+from sandshape.planners.bcpp import BcppStrategy
 from sandshape.rl import checkpoint as ckpt
 from sandshape.rl.buffer import CompactReplayBuffer
 from sandshape.rl.config import TrainConfig, encoder_spec
@@ -358,7 +359,12 @@ class Trainer:
             return
         write_text_atomic(self.out / CONFIG_FILE, json.dumps(cfg.to_dict(), indent=1))
         self.reference = validate(
-            BcppStrategy(), self.val_goals, self.env_config, cfg.eval_episodes, cfg.seed
+            BcppStrategy(),
+            self.val_goals,
+            self.env_config,
+            cfg.eval_episodes,
+            cfg.seed,
+            method="bcpp",
         )
         if cfg.demos:
             self._warm_start()
@@ -375,7 +381,6 @@ class Trainer:
             cfg.demos,
             rng,
             cfg.reward_scale,
-            BcppConfig(tool_depth=cfg.demo_tool_depth),
             noise=cfg.demo_noise,
             demonstrator=cfg.demonstrator,
         )
@@ -504,9 +509,7 @@ class Trainer:
         }
         ckpt.save_checkpoint(self.model, self.out, meta, buffer=buffer)
         last = self.history[-1] if self.history else {}
-        metrics = {
-            k: last[k] for k in ("height_diff_mm", "changed_pct", "execution_steps") if k in last
-        }
+        metrics = {k: last[k] for k in PAPER_METRICS if k in last}
         save_policy(
             self.out / LAST_POLICY,
             self.model.actor,

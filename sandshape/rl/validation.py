@@ -1,15 +1,16 @@
-"""Validation during training: paired episodes on held-out training goals, the harness's metrics."""
+"""Validation during training: paired episodes on held-out training goals, drawn, run and
+measured as the evaluation harness does."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.env.episodes import paired_episode, placed_goal
-from sandshape.goals import GoalSet, goal_mask
-from sandshape.planners.base import EpisodeBatch, Strategy
-
-METRICS = ("height_diff_mm", "changed_pct", "execution_steps")
+from sandshape.episodes.draw import paired_episodes
+from sandshape.episodes.metrics import PAPER_METRICS, episode_metrics
+from sandshape.episodes.run import rollout
+from sandshape.episodes.strategy import Strategy
+from sandshape.goals import GoalSet
 
 
 def split_goals(goals: GoalSet, fraction: float, seed: int) -> tuple[GoalSet, GoalSet]:
@@ -37,27 +38,20 @@ def validate(
     episodes: int,
     seed: int,
     batch_size: int = 50,
+    method: str = "rl",
 ) -> dict[str, float]:
-    """Mean Height Diff [mm], Changed [%] and Execution [steps] over paired episodes.
+    """Means of the paper's metrics (:data:`~sandshape.episodes.metrics.PAPER_METRICS`) over
+    paired episodes.
 
-    Episode ``k`` is drawn from ``(seed, k)`` exactly as the evaluation harness draws it.
+    Episode ``k`` is drawn by :func:`~sandshape.episodes.draw.paired_episodes` from
+    ``(seed, k)``, as the evaluation harness draws it for method label ``method``: the same
+    goal, placement, start, sensor generator and method generator.
     """
-    from sandshape.evaluate.harness import episode_metrics, rollout
-
-    values: dict[str, list[np.ndarray]] = {name: [] for name in METRICS}
+    values: dict[str, list[np.ndarray]] = {name: [] for name in PAPER_METRICS}
     for start in range(0, episodes, batch_size):
-        index = range(start, min(start + batch_size, episodes))
-        specs = [paired_episode(seed, k, len(goals), env_config) for k in index]
-        placed = np.stack([placed_goal(goals, spec, env_config) for spec in specs])
-        rngs = tuple(np.random.default_rng([seed, k, 0x7A1]) for k in index)
-        batch = EpisodeBatch(
-            placed,
-            goal_mask(placed, env_config.sand.h0),
-            np.stack([s.ee_start for s in specs]),
-            env_config,
-            rngs,
-        )
-        result = episode_metrics(batch, rollout(strategy, batch))
-        for name in METRICS:
+        index = np.arange(start, min(start + batch_size, episodes))
+        drawn = paired_episodes(method, goals, index, seed, env_config)
+        result = episode_metrics(drawn.batch, rollout(strategy, drawn.batch, drawn.sensor_rngs))
+        for name in PAPER_METRICS:
             values[name].append(result[name])
-    return {name: float(np.concatenate(values[name]).mean()) for name in METRICS}
+    return {name: float(np.concatenate(values[name]).mean()) for name in PAPER_METRICS}

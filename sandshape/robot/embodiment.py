@@ -61,6 +61,8 @@ class UR5eEmbodiment:
         Number of boxes B.
     """
 
+    tracks_error = True
+
     def __init__(self, env_config, batch_size: int) -> None:
         self.robot: RobotConfig = getattr(env_config, "robot_config", None) or RobotConfig()
         self.arm = ArmBatch(self.robot, env_config.sand, batch_size)

@@ -112,7 +112,7 @@ class _StopsEarly:
     their whole horizon of five."""
 
     def __new__(cls):
-        from sandshape.planners.base import Strategy
+        from sandshape.episodes.strategy import Strategy
 
         class Down(Strategy):
             config_class = None
@@ -135,8 +135,8 @@ class _StopsEarly:
 
 def test_a_strategy_that_finishes_ends_its_episode_there(small_goals):
     from sandshape.env.config import EnvConfig
-    from sandshape.evaluate.harness import rollout
-    from sandshape.planners.base import EpisodeBatch
+    from sandshape.episodes.run import rollout
+    from sandshape.episodes.strategy import EpisodeBatch
 
     env = EnvConfig()
     goals = np.stack([small_goals.heights[0]] * 2)

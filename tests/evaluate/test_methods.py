@@ -15,7 +15,7 @@ from sandshape.evaluate import (
     parse_methods,
     register_method,
 )
-from sandshape.evaluate.methods import METHODS
+from sandshape.episodes.methods import METHODS
 from sandshape.planners import BcppStrategy, RandomStrategy
 from sandshape.planners.bcpp import ToolDepth
 
@@ -119,7 +119,7 @@ def test_registered_method_is_lazy_and_evaluated(registered, small_goals):
     np.testing.assert_array_equal(rand["goal_index"], lazy["goal_index"])  # paired episodes
     # its own random stream: a different name draws different actions
     assert not np.array_equal(rand["d_hat_mm"], lazy["d_hat_mm"])
-    registered("nocfg", "sandshape.planners.base:Strategy")
+    registered("nocfg", "sandshape.episodes.strategy:Strategy")
     with pytest.raises(ConfigError, match="no dataclass config_class"):
         make_strategy("nocfg")
     registered("broken", "sandshape.planners.random:NoSuchStrategy")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sandshape.evaluate.metrics import changed_percent, execution_steps, height_diff_mm
+from sandshape.episodes.metrics import changed_percent, execution_steps, height_diff_mm
 
 H0 = 0.06
 

@@ -2,12 +2,18 @@ import numpy as np
 import pytest
 
 from sandshape.env import EnvConfig
+from sandshape.episodes.metrics import episode_metrics
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
 from sandshape.evaluate import EvalConfig, evaluate
-from sandshape.evaluate.harness import episode_metrics, mismatched_rollout
-from sandshape.evaluate.mismatch import MismatchConfig, episode_world, noisy_bed, perturb_sand
+from sandshape.evaluate.mismatch import (
+    MismatchConfig,
+    episode_world,
+    mismatched_rollout,
+    noisy_bed,
+    perturb_sand,
+)
 from sandshape.goals import goal_mask
-from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.sim.config import SandConfig
 
 SAND = SandConfig()

@@ -2,7 +2,7 @@ import numpy as np
 
 from sandshape.env import EnvConfig
 from sandshape.planners import RandomStrategy
-from sandshape.planners.base import EpisodeBatch
+from sandshape.episodes.strategy import EpisodeBatch
 
 
 def _batch(seed: int) -> EpisodeBatch:

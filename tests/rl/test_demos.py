@@ -72,3 +72,15 @@ def test_demonstrator_specs():
             make_demonstrator(bad)
         with pytest.raises(ConfigError):
             TrainConfig(demonstrator=bad)
+
+
+def test_only_planners_demonstrate_and_old_configs_keep_their_depth_rule():
+    with pytest.raises(ConfigError, match="cannot demonstrate"):
+        make_demonstrator("rand")
+    bcpp = make_demonstrator(TrainConfig().demonstrator)
+    assert bcpp.config.tool_depth.value == "lowest"
+    # a training config written when the depth rule was a separate option
+    old = TrainConfig().to_dict()
+    old.pop("demonstrator")
+    old.update(demonstrator="bcpp", demo_tool_depth="highest")
+    assert TrainConfig.from_dict(old).demonstrator == "bcpp:tool_depth=highest"

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from sandshape.cli import app
 from sandshape.env.config import EnvConfig
 from sandshape.errors import ConfigError
-from sandshape.evaluate.harness import rollout
+from sandshape.episodes.run import rollout
 from sandshape.rl import strategy as rl_strategy
 from sandshape.rl.errors import PolicyFileError
 from sandshape.rl.policy_file import build_actor, save_policy
@@ -36,7 +36,7 @@ def test_policy_runs_the_full_horizon_and_repeats_exactly(policy_path, small_goa
 
 
 def test_sampled_actions_come_from_the_episode_generators(policy_path, small_goals):
-    from sandshape.planners.base import EpisodeBatch
+    from sandshape.episodes.strategy import EpisodeBatch
 
     goals = small_goals.heights[:3]
     masks = small_goals.masks()[:3]

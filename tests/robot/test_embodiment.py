@@ -10,7 +10,7 @@ import pytest
 from sandshape.env.config import EnvConfig
 from sandshape.env.episodes import paired_episode, placed_goal
 from sandshape.errors import ConfigError
-from sandshape.evaluate import metrics
+from sandshape.episodes import metrics
 from sandshape.goals import goal_mask
 from sandshape.planners import plan_bcpp
 from sandshape.robot import RobotConfig
@@ -117,7 +117,7 @@ def test_boxes_are_independent_and_runs_deterministic():
 def bcpp_batches(small_goals):
     from dataclasses import replace
 
-    from sandshape.planners.base import EpisodeBatch
+    from sandshape.episodes.strategy import EpisodeBatch
 
     specs = [paired_episode(0, k, len(small_goals), ENV) for k in range(4)]
     placed = np.stack([placed_goal(small_goals, spec, ENV) for spec in specs])
@@ -129,7 +129,7 @@ def bcpp_batches(small_goals):
 
 
 def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_batches):
-    from sandshape.evaluate.harness import rollout
+    from sandshape.episodes.run import rollout
     from sandshape.planners import BcppStrategy
 
     point_batch, arm_batch = bcpp_batches

@@ -39,9 +39,10 @@ from collections.abc import Callable
 import numpy as np
 from scipy import ndimage
 
-from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.episodes.metrics import SAND_EXIT_STEPS
+from sandshape.episodes.strategy import LIFT, EpisodeBatch, Strategy
 from sandshape.planners.mpc.config import MpcConfig
-from sandshape.planners.mpc.model import EXIT_STEPS, LIFT, RolloutModel, Workspace
+from sandshape.planners.mpc.model import RolloutModel, Workspace
 from sandshape.sim import SandSim, SimState
 
 TRAVEL_CLEARANCE = 0.005
@@ -116,6 +117,7 @@ class MpcStrategy(Strategy):
 
     name = "mpc"
     config_class = MpcConfig
+    demonstrates = True
 
     def __init__(self, config: MpcConfig | None = None) -> None:
         super().__init__()
@@ -165,9 +167,9 @@ class MpcStrategy(Strategy):
         # no stop on the way in: out of reach of the horizon, no candidate improves anything
         self._entered |= in_sand | ~self._masks.any(axis=(1, 2))
         self._out = np.where(in_sand, 0, self._out + 1)
-        # out of the sand for EXIT_STEPS - 1 steps since it was in: one more would end the
+        # out of the sand for SAND_EXIT_STEPS - 1 steps since it was in: one more would end the
         # execution as the evaluation counts it, so coming back later is not allowed
-        self._stopped |= self._entered & (self._out >= EXIT_STEPS - 1)
+        self._stopped |= self._entered & (self._out >= SAND_EXIT_STEPS - 1)
         if self._t >= self.config.max_steps - LIFT_RESERVE:
             self._stopped[:] = True
         self._t += 1

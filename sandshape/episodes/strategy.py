@@ -1,0 +1,98 @@
+"""The one interface every strategy implements, so every rollout treats them all alike."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sandshape.env.config import EnvConfig
+from sandshape.sim import SimState
+
+LIFT = np.array([0.0, 0.0, 1.0])
+"""The lift-out action: straight up at full speed (a planner's action once its work is done)."""
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """What a strategy is told about B episodes when they start.
+
+    Attributes
+    ----------
+    goals : numpy.ndarray
+        ``(B, H, W)`` placed goal heights [m].
+    goal_masks : numpy.ndarray
+        ``(B, H, W)`` bool goal areas.
+    ee_start : numpy.ndarray
+        ``(B, 3)`` end-effector starts [m] (after :meth:`Strategy.start_positions`).
+    config : EnvConfig
+        The environment's settings.
+    rngs : tuple of numpy.random.Generator
+        One generator per episode, derived from (seed, episode, method).
+    """
+
+    goals: np.ndarray
+    goal_masks: np.ndarray
+    ee_start: np.ndarray
+    config: EnvConfig
+    rngs: tuple[np.random.Generator, ...]
+
+    @property
+    def size(self) -> int:
+        return self.goals.shape[0]
+
+    def with_start(self, ee_start: np.ndarray) -> EpisodeBatch:
+        return replace(self, ee_start=np.asarray(ee_start, dtype=np.float64))
+
+
+class Strategy(ABC):
+    """A method that shapes sand: B-CPP, RAND, an RL policy, or a future planner.
+
+    The harness calls :meth:`start_positions`, resets the environment there, calls
+    :meth:`reset` with the first observation, then :meth:`act` every step for at most
+    ``horizon[b]`` steps of episode ``b``; after each :meth:`act` it ends the episodes that
+    :meth:`finished` reports (their length is the steps taken before that call). Before
+    :meth:`reset` it hands every strategy a read-only handle on the true sand through
+    :meth:`bind_sim`.
+
+    A strategy built by name (see :mod:`sandshape.episodes.methods`) sets the
+    class attribute ``config_class`` to a frozen dataclass whose fields all have defaults and
+    accepts one instance of it: ``StrategyClass(config)``. Its fields are the method's
+    command-line options (``--method name:field=value``).
+    """
+
+    name: str = "strategy"
+    config_class: type | None = None
+    demonstrates: bool = False
+    """Whether the method can demonstrate for behaviour cloning (a planner that needs no
+    trained policy)."""
+    plans_ahead: bool = False
+    """Whether the method plans a whole episode before it acts; then it defines
+    ``plan(goal, mask, start, sand)`` returning the plan (with ``waypoints`` and ``to_dict``)."""
+
+    def __init__(self) -> None:
+        self.horizon = np.zeros(0, dtype=np.int64)
+
+    def start_positions(self, batch: EpisodeBatch) -> np.ndarray:
+        """Where the end-effector starts, ``(B, 3)`` [m]; by default the episodes' own start."""
+        return batch.ee_start
+
+    def bind_sim(self, get_state: Callable[[], SimState]) -> None:  # noqa: B027 (optional hook)
+        """Receive ``get_state``: it returns a copied snapshot of the true boxes, never a handle
+        that could change them. Strategies that plan on the sand keep it; by default ignored."""
+
+    @abstractmethod
+    def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
+        """Prepare for B new episodes; must set ``self.horizon`` ``(B,)`` [steps]."""
+
+    @abstractmethod
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Actions ``(B, 3)`` in [-1, 1] for the batched observation ``obs``."""
+
+    def finished(self) -> np.ndarray:
+        """``(B,)`` bool: episodes the strategy has completed before their horizon, as judged
+        by the latest :meth:`act` (whose actions for them are then not applied). By default
+        none: every episode runs its whole ``horizon``."""
+        return np.zeros(len(self.horizon), dtype=bool)
