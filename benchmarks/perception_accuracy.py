@@ -29,6 +29,7 @@ from rich.table import Table
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.core import ShapingCore
+from sandshape.episodes.strategy import EpisodeBatch
 from sandshape.goals import default_goal_set_path, goal_mask, load_goal_set
 from sandshape.perception import (
     Fill,
@@ -36,7 +37,6 @@ from sandshape.perception import (
     PerceptionConfig,
     ReconstructedHeights,
 )
-from sandshape.episodes.strategy import EpisodeBatch
 from sandshape.planners.bcpp import BcppStrategy
 
 

@@ -5,6 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from sandshape.cli import app
+from sandshape.episodes.methods import METHODS
 from sandshape.errors import ConfigError
 from sandshape.evaluate import (
     EvalConfig,
@@ -15,7 +16,6 @@ from sandshape.evaluate import (
     parse_methods,
     register_method,
 )
-from sandshape.episodes.methods import METHODS
 from sandshape.planners import BcppStrategy, RandomStrategy
 from sandshape.planners.bcpp import ToolDepth
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from sandshape.env import EnvConfig
-from sandshape.planners import BcppConfig, BcppStrategy, plan_bcpp
 from sandshape.episodes.strategy import EpisodeBatch
+from sandshape.planners import BcppConfig, BcppStrategy, plan_bcpp
 from sandshape.planners.bcpp import footprint_cells, region_order
 from sandshape.planners.boustrophedon import decompose, intervals
 from sandshape.planners.follower import WaypointFollower

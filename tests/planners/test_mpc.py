@@ -3,11 +3,11 @@ import pytest
 
 from sandshape.env import EnvConfig
 from sandshape.env.episodes import paired_episode, placed_goal
-from sandshape.errors import ConfigError
 from sandshape.episodes import metrics
 from sandshape.episodes.run import rollout
-from sandshape.goals import default_goal_set_path, goal_mask, load_goal_set
 from sandshape.episodes.strategy import EpisodeBatch
+from sandshape.errors import ConfigError
+from sandshape.goals import default_goal_set_path, goal_mask, load_goal_set
 from sandshape.planners.mpc import PRESETS, MpcConfig, MpcStrategy
 from sandshape.planners.mpc.model import goal_area_error_mm
 from sandshape.planners.mpc.strategy import seek_goal

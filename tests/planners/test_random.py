@@ -1,8 +1,8 @@
 import numpy as np
 
 from sandshape.env import EnvConfig
-from sandshape.planners import RandomStrategy
 from sandshape.episodes.strategy import EpisodeBatch
+from sandshape.planners import RandomStrategy
 
 
 def _batch(seed: int) -> EpisodeBatch:

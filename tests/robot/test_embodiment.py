@@ -9,8 +9,8 @@ import pytest
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.episodes import paired_episode, placed_goal
-from sandshape.errors import ConfigError
 from sandshape.episodes import metrics
+from sandshape.errors import ConfigError
 from sandshape.goals import goal_mask
 from sandshape.planners import plan_bcpp
 from sandshape.robot import RobotConfig
