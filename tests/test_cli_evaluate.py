@@ -129,3 +129,19 @@ def test_evaluate_through_the_arm_and_the_camera(tmp_path, small_goals):
     # neither method looks at the sand: the camera (with the arm in view) changes nothing
     assert seen["episodes"] == arm["episodes"]
     assert "tracking_error_mm" in (tmp_path / "arm.csv").read_text().splitlines()[0]
+
+
+def test_evaluate_takes_camera_and_arm_options_and_records_them(tmp_path, small_goals):
+    goals = str(tmp_path / "g.npz")
+    small_goals.save(goals)
+    out = tmp_path / "r.json"
+    args = ["evaluate", "--goals", goals, "--method", "rand", "--episodes", "2",
+            "--obs", "reconstructed:noise=on", "--robot", "ur5e:kp=300", "--json", str(out),
+            "--no-progress"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    env = json.loads(out.read_text())["environment"]
+    assert env["height_source_options"] == {"noise": "on"}
+    assert env["robot_options"] == {"kp": "300"}
+    bad = runner.invoke(app, ["evaluate", "--goals", goals, "--obs", "reconstructed:nois=on"])
+    assert bad.exit_code == 1 and "unknown option 'nois' of height source" in bad.output

@@ -54,25 +54,27 @@ def user_errors(command: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def height_source_option(when: str = "") -> Any:
-    """The ``--obs`` (alias ``--height-source``) option: a height-source name, default
-    "privileged"; ``when`` ends the help's first phrase (e.g. ``" in --simulate"``)."""
+def height_source_option(when: str = "", default: str | None = "privileged") -> Any:
+    """The ``--obs`` (alias ``--height-source``) option: a height-source name with options,
+    default "privileged"; ``when`` ends the help's first phrase (e.g. ``" in --simulate"``)."""
     return typer.Option(
-        "privileged",
+        default,
         "--obs",
         "--height-source",
         help=f"Observed heights{when}: privileged (the simulator's heights) or "
-        "reconstructed (depth camera); any registered height source.",
+        "reconstructed (depth camera); any registered height source, with key=value options "
+        "of its settings, e.g. reconstructed:noise=on,noise.dropout=0.05.",
     )
 
 
-def robot_option(when: str = "") -> Any:
-    """The ``--robot`` option: an embodiment name, default "kinematic"; ``when`` as for
-    :func:`height_source_option`."""
+def robot_option(when: str = "", default: str | None = "kinematic") -> Any:
+    """The ``--robot`` option: an embodiment name with options, default "kinematic"; ``when``
+    as for :func:`height_source_option`."""
     return typer.Option(
-        "kinematic",
+        default,
         "--robot",
-        help=f"What moves the tool{when}: kinematic, ur5e or any registered embodiment.",
+        help=f"What moves the tool{when}: kinematic, ur5e or any registered embodiment, with "
+        "key=value options of its settings, e.g. ur5e:kp=300,damping_ratio=0.8.",
     )
 
 

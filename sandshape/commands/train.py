@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import height_source_option, robot_option, user_errors
 
 
 @user_errors
@@ -55,6 +55,8 @@ def train(
     trust: bool = typer.Option(
         False, "--trust", help="Allow --import-sb3: an SB3 .zip unpickles (runs) code on load."
     ),
+    height_source: str = height_source_option(" in training", default=None),
+    robot: str = robot_option(" in training", default=None),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Train a policy; validation on held-out training goals, checkpoints, Ctrl-C saves."""
@@ -94,6 +96,8 @@ def train(
             demo_noise=demo_noise,
             bc_steps=bc_steps,
             eval_every=eval_every,
+            height_source=height_source,
+            robot=robot,
         )
         trainer = Trainer(config, out, command=command, progress=progress, max_minutes=minutes)
     result = trainer.run()

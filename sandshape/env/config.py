@@ -5,11 +5,13 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 from sandshape.env.embodiment import EMBODIMENTS
 from sandshape.env.height_source import HEIGHT_SOURCES
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import MAX_SHIFT, PLACEMENT_WINDOW
+from sandshape.options import kind_config, split_kind
 from sandshape.sim.config import SandConfig
 
 
@@ -92,6 +94,11 @@ class EnvConfig:
         What moves the tool, a name registered with
         :func:`~sandshape.env.embodiment.register_embodiment` ("kinematic": exactly to the
         commanded position).
+    height_source_options, robot_options : tuple of (str, str)
+        ``key=value`` settings of the height source and of the robot, as text: fields of the
+        kind's ``config_class`` (dotted for nested ones, e.g. ``noise.dropout``), converted by
+        :meth:`height_source_config` and :meth:`robot_config`. ``height_source`` and ``robot``
+        may also be given as ``"name:key=value,..."``; the options are then split off.
     """
 
     sand: SandConfig = field(default_factory=SandConfig)
@@ -106,16 +113,24 @@ class EnvConfig:
     height_diff_scale_mm: float = 25.0
     height_source: str = "privileged"
     robot: str = "kinematic"
+    height_source_options: tuple[tuple[str, str], ...] = ()
+    robot_options: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("max_steps", "max_shift", "goal_window"):
             if not is_integer(getattr(self, name)):
                 raise ConfigError(f"{name} must be an integer, got {getattr(self, name)!r}")
         for name, registry in (("height_source", HEIGHT_SOURCES), ("robot", EMBODIMENTS)):
-            value = getattr(self, name)
-            value = registry.normalise(getattr(value, "value", value))
+            value, given = split_kind(getattr(self, name))
+            value = registry.normalise(value)
             registry.entry_point(value)  # unknown -> ConfigError naming the choices
             object.__setattr__(self, name, value)
+            options = tuple(
+                (str(k).strip().lower(), str(v)) for k, v in getattr(self, f"{name}_options")
+            )
+            object.__setattr__(self, f"{name}_options", options + given)
+            if options + given:  # a bad option fails here, when the config is made
+                kind_config(registry.load(value), options + given, f"{registry.kind} {value!r}")
         box_x, box_y = self.sand.box_size
         top = self.sand.h0 + self.start_clearance + self.start_size[2]
         checks = [
@@ -142,6 +157,18 @@ class EnvConfig:
         for ok, message in checks:
             if not ok:
                 raise ConfigError(message)
+
+    def height_source_config(self) -> Any:
+        """The height source's typed settings (its ``config_class`` built from
+        ``height_source_options``), or None for a source without settings."""
+        cls = HEIGHT_SOURCES.load(self.height_source)
+        return kind_config(cls, self.height_source_options, f"height source {self.height_source!r}")
+
+    def robot_config(self) -> Any:
+        """The robot's typed settings (its ``config_class`` built from ``robot_options``), or
+        None for a robot without settings."""
+        cls = EMBODIMENTS.load(self.robot)
+        return kind_config(cls, self.robot_options, f"robot {self.robot!r}")
 
     @property
     def workspace_low(self) -> tuple[float, float, float]:

@@ -57,7 +57,9 @@ class ShapingCore:
         # An embodiment with a body (an arm) hands its shapes to the height source, so that a
         # camera sees it occlude the sand; a callable, so env imports neither robot nor sensor.
         self.height_source = height_source or make_height_source(
-            config, batch_size, robot_geometry=getattr(self.embodiment, "occluders", None)
+            config,
+            batch_size,
+            robot_geometry=self.embodiment.occluders if self.embodiment.has_body else None,
         )
         rows, cols = config.sand.grid_shape
         shape = (batch_size, rows, cols)
@@ -175,9 +177,7 @@ class ShapingCore:
         self.ee_pos = np.asarray(self.embodiment.move(self.sim, target), dtype=np.float64)
         self.steps += 1
         reward, info = self._reward()
-        extras = getattr(self.embodiment, "info", None)
-        if extras is not None:
-            info.update(extras())
+        info.update(self.embodiment.info())
         truncated = self.steps >= self.config.max_steps
         return self.observe(), reward, truncated, info
 

@@ -7,9 +7,13 @@ they actually are. The default :class:`KinematicEmbodiment` goes exactly to the 
 model tracks it with its own dynamics. Embodiments are built as ``Cls(env_config, batch_size)``
 from the name in ``EnvConfig.robot`` (see :data:`EMBODIMENTS`).
 
-An embodiment with a body that a camera sees (an arm) may also define ``occluders(sim)``,
-returning its shapes besides the tool in the box frame (``sandshape.perception.occluders.
-Occluders``); ``ShapingCore`` hands that method to the height source as ``robot_geometry``.
+Optional capabilities are declared on :class:`Embodiment` (subclass it to inherit the
+defaults): ``config_class`` (a frozen dataclass of its settings, built from
+``EnvConfig.robot_options``), ``tracks_error`` (the tool can miss its commands; then
+:meth:`~Embodiment.info` reports ``tracking_error_m``) and ``has_body`` (a body that a camera
+sees: :meth:`~Embodiment.occluders` returns its shapes besides the tool in the box frame,
+``sandshape.perception.occluders.Occluders``, and ``ShapingCore`` hands that method to the
+height source as ``robot_geometry``).
 """
 
 from __future__ import annotations
@@ -29,11 +33,12 @@ if TYPE_CHECKING:
 class Embodiment(Protocol):
     """Moves the tools of B boxes. Positions are the tool's bottom centre, box frame [m].
 
-    ``tracks_error`` declares whether the tool can miss its commands (an arm with dynamics);
-    then :meth:`info` reports ``tracking_error_m``.
+    Class attributes declare what it can do beyond moving (see the module docstring).
     """
 
+    config_class: type | None = None
     tracks_error: bool = False
+    has_body: bool = False
 
     def reset(self, sim: SandSim, start: np.ndarray, index: np.ndarray) -> np.ndarray:
         """Place the tools of the restarted boxes ``index`` (``(n,)``) at ``start`` ``(n, 3)``.
@@ -47,9 +52,13 @@ class Embodiment(Protocol):
         tools are now, ``(B, 3)``."""
 
     def info(self) -> dict[str, np.ndarray]:
-        """Optional extras of the last :meth:`move` (e.g. tracking error), ``(B,)`` arrays,
-        merged into the step's ``info``. Classes that do not define it add nothing."""
+        """Extras of the last :meth:`move` (e.g. tracking error), ``(B,)`` arrays, merged into
+        the step's ``info``; by default none."""
         return {}
+
+    def occluders(self, sim: SandSim | None = None):
+        """The body's shapes besides the tool (only when ``has_body``); by default None."""
+        return None
 
 
 class KinematicEmbodiment(Embodiment):

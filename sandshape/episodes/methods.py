@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from sandshape.episodes.strategy import Strategy
 from sandshape.errors import ConfigError
-from sandshape.options import config_from_options
+from sandshape.options import config_from_options, split_option
 from sandshape.registry import Registry
 
 METHODS = Registry(
@@ -97,13 +97,6 @@ class MethodSpec:
         return specs[0]
 
 
-def _split_option(item: str, text: str) -> tuple[str, str]:
-    key, _, value = item.partition("=")
-    if not key.strip():
-        raise ConfigError(f"option {item!r} in {text!r} has no name (write key=value)")
-    return key.strip(), value.strip()
-
-
 def _parse_one_text(text: str) -> list[MethodSpec]:
     specs: list[tuple[str, list[tuple[str, str]]]] = []
     for chunk in text.split(";"):
@@ -116,7 +109,7 @@ def _parse_one_text(text: str) -> list[MethodSpec]:
             if "=" in head:  # key=value: one more option of the method before it
                 if not open_method:
                     raise ConfigError(f"option {item!r} in {text!r} comes before any method")
-                specs[-1][1].append(_split_option(item, text))
+                specs[-1][1].append(split_option(item, text))
                 continue
             name, colon, rest = item.partition(":")
             options: list[tuple[str, str]] = []
@@ -125,7 +118,7 @@ def _parse_one_text(text: str) -> list[MethodSpec]:
                 if not rest:
                     raise ConfigError(f"method {item!r} has an empty option after ':'")
                 first = rest.split(":", 1)[0]
-                options.append(_split_option(rest, text) if "=" in first else ("path", rest))
+                options.append(split_option(rest, text) if "=" in first else ("path", rest))
             specs.append((name.strip(), options))
             open_method = True
     return [MethodSpec(name, tuple(options)) for name, options in specs]

@@ -167,7 +167,14 @@ def to_json(evaluation: Evaluation) -> dict:
 def _environment(evaluation: Evaluation) -> dict:
     """What the methods observed and what moved the tool."""
     env = evaluation.env_config
-    return {} if env is None else {"height_source": env.height_source, "robot": env.robot}
+    if env is None:
+        return {}
+    found = {"height_source": env.height_source, "robot": env.robot}
+    # the settings given as options (--obs name:key=value); defaults are not repeated
+    for name in ("height_source_options", "robot_options"):
+        if getattr(env, name):
+            found[name] = dict(getattr(env, name))
+    return found
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:

@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from sandshape.env.height_source import HeightSource
 from sandshape.errors import ConfigError
 from sandshape.perception.camera import Camera
 from sandshape.perception.config import PerceptionConfig
@@ -31,19 +32,21 @@ RobotGeometry = Callable[[SandSim], Occluders]
 """Extra robot shapes (e.g. the arm's links) in the box frame, from the simulator's state."""
 
 
-class ReconstructedHeights:
+class ReconstructedHeights(HeightSource):
     """The reconstructed height map ``H^R`` of B boxes.
 
     Parameters
     ----------
     env_config : EnvConfig
-        The environment's settings: its ``sand`` grid, and its ``perception``
-        (``PerceptionConfig``) when it has one, else the defaults.
+        The environment's settings: its ``sand`` grid, and (when it names this source) the
+        ``height_source_options`` that build its :class:`PerceptionConfig`.
     batch_size : int
         Number of boxes B.
     robot_geometry : callable, optional
         ``sim -> Occluders``: robot shapes besides the tool (the arm in the robot mode), in the
         box frame. They occlude the sand, and their points are dropped like the tool's.
+    config : PerceptionConfig, optional
+        Settings given directly, replacing those of ``env_config``.
 
     Attributes
     ----------
@@ -53,13 +56,23 @@ class ReconstructedHeights:
         The latest depth images ``(B, h, w)`` [m] of ``renderer.camera`` (noise included).
     """
 
+    config_class = PerceptionConfig
+    sees_robot = True
+
     def __init__(
-        self, env_config, batch_size: int, robot_geometry: RobotGeometry | None = None
+        self,
+        env_config,
+        batch_size: int,
+        robot_geometry: RobotGeometry | None = None,
+        config: PerceptionConfig | None = None,
     ) -> None:
         if int(batch_size) != batch_size or batch_size < 1:
             raise ConfigError(f"batch_size must be a positive integer, got {batch_size}")
         self.sand = env_config.sand
-        self.config: PerceptionConfig = getattr(env_config, "perception", PerceptionConfig())
+        if config is None:  # the env's settings when it names this source, else the defaults
+            found = env_config.height_source_config()
+            config = found if isinstance(found, PerceptionConfig) else PerceptionConfig()
+        self.config: PerceptionConfig = config
         self.batch_size = int(batch_size)
         self.robot_geometry = robot_geometry
         self.renderer = DepthRenderer(Camera.default(self.sand, self.config.camera), self.sand)
@@ -100,5 +113,3 @@ class ReconstructedHeights:
         self.last_depth = depth
         self.last = self.reconstructor(depth, robot)
         return self.last.heights
-
-    __call__ = observe

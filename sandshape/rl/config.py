@@ -161,6 +161,11 @@ class TrainConfig:
         Validation episodes (paired, from the validation split of the training goals).
     val_fraction : float
         Share of the training goals held out for validation.
+    height_source : str
+        What the policy observes, with its options: "privileged" or e.g.
+        "reconstructed:noise=on" (``EnvConfig.height_source`` and its options).
+    robot : str
+        What moves the tool, with its options: "kinematic" or e.g. "ur5e:kp=300".
     """
 
     algo: str = "tqc"
@@ -197,6 +202,8 @@ class TrainConfig:
     critic_warmup: int = 0
     eval_every: int = 20_000
     eval_episodes: int = 100
+    height_source: str = "privileged"
+    robot: str = "kinematic"
     val_fraction: float = 0.1
 
     def __post_init__(self) -> None:
@@ -209,6 +216,7 @@ class TrainConfig:
         if self.algo not in ALGORITHMS:
             raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
         encoder_spec(self.encoder)
+        self.env_config()  # an unknown height source, robot or option of theirs fails here
         from sandshape.rl.demos import make_demonstrator
 
         make_demonstrator(self.demonstrator)  # an unknown planner or option fails here
@@ -241,7 +249,11 @@ class TrainConfig:
 
     def env_config(self) -> EnvConfig:
         """The environment this run trains in."""
-        return EnvConfig(reward=RewardConfig(shaping=self.reward, movement=self.movement))
+        return EnvConfig(
+            reward=RewardConfig(shaping=self.reward, movement=self.movement),
+            height_source=self.height_source,
+            robot=self.robot,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

@@ -15,8 +15,8 @@ shows the miss. Library callers that need a hard answer use
 :meth:`~sandshape.robot.kinematics.UR5eKinematics.ik`, which raises ``UnreachableError``.
 
 With ``EnvConfig(robot="ur5e")`` the environment builds ``UR5eEmbodiment(env_config,
-batch_size)``; robot settings come from ``env_config.robot_config`` when it has one, else the
-defaults of :class:`~sandshape.robot.config.RobotConfig`.
+batch_size)``; its :class:`~sandshape.robot.config.RobotConfig` is built from
+``env_config.robot_options`` (``--robot ur5e:kp=300``), defaults for the rest.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import itertools
 
 import numpy as np
 
+from sandshape.env.embodiment import Embodiment
 from sandshape.errors import ConfigError
 from sandshape.robot.arm import ArmBatch
 from sandshape.robot.config import RobotConfig, UnreachableError
@@ -50,21 +51,29 @@ def check_workspace(
             raise ConfigError(f"robot placement cannot serve the workspace: {err}") from None
 
 
-class UR5eEmbodiment:
+class UR5eEmbodiment(Embodiment):
     """B simulated UR5e arms, one per sand box, behind the environment's embodiment seam.
 
     Parameters
     ----------
     env_config : EnvConfig
-        The environment (sand box, workspace); ``robot_config`` is read from it when present.
+        The environment (sand box, workspace); when it names this robot, its ``robot_options``
+        build the :class:`RobotConfig`.
     batch_size : int
         Number of boxes B.
+    config : RobotConfig, optional
+        Settings given directly, replacing those of ``env_config``.
     """
 
+    config_class = RobotConfig
     tracks_error = True
+    has_body = True
 
-    def __init__(self, env_config, batch_size: int) -> None:
-        self.robot: RobotConfig = getattr(env_config, "robot_config", None) or RobotConfig()
+    def __init__(self, env_config, batch_size: int, config: RobotConfig | None = None) -> None:
+        if config is None:  # the env's settings when it names this robot, else the defaults
+            found = env_config.robot_config()
+            config = found if isinstance(found, RobotConfig) else RobotConfig()
+        self.robot: RobotConfig = config
         self.arm = ArmBatch(self.robot, env_config.sand, batch_size)
         self.low = np.asarray(env_config.workspace_low, dtype=np.float64)
         self.high = np.asarray(env_config.workspace_high, dtype=np.float64)

@@ -24,7 +24,7 @@ from sandshape.errors import ConfigError
 from sandshape.evaluate import EvalConfig, evaluate
 
 
-class OffsetHeights:
+class OffsetHeights(HeightSource):
     """A sensor with one random height offset per episode [m], drawn from the episode's rng."""
 
     draws: list[float] = []

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
@@ -14,16 +12,11 @@ from sandshape.perception.noise import apply_depth_noise
 from sandshape.sim import SandSim
 
 
-@dataclass(frozen=True)
-class NoisyEnv:
-    """An env config that carries perception settings (as the env's will)."""
-
-    sand: object
-    perception: PerceptionConfig
-
-
-def noisy_config(noise=NoiseConfig()):
-    return NoisyEnv(EnvConfig().sand, PerceptionConfig(noise=noise))
+def noisy_config() -> EnvConfig:
+    """An env config whose reconstructed heights carry the default camera noise."""
+    config = EnvConfig(height_source="reconstructed:noise=on")
+    assert config.height_source_config() == PerceptionConfig(noise=NoiseConfig())
+    return config
 
 
 def sim_with_tool(batch, pos=(0.16, 0.16, 0.05)):

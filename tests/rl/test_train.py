@@ -148,3 +148,28 @@ def test_quantised_replay_keeps_training_inputs_close(finished_run):
     with np.load(out / "replay.npz", allow_pickle=False) as data:
         assert data["obs.height_diff"].dtype == np.int8
         assert data["obs.goal_mask"].dtype == np.uint8
+
+
+def test_camera_and_arm_options_from_the_cli_are_in_the_policy_header(tmp_path, monkeypatch):
+    from sandshape.rl import config as rl_config
+    from sandshape.rl.policy_file import read_header
+
+    tiny = tiny_config().to_dict()
+    small = {k: tiny[k] for k in ("buffer_size", "batch_size", "net_arch", "learning_starts")}
+    small.update(eval_episodes=2, val_fraction=0.2)
+    monkeypatch.setitem(rl_config.PRESETS, "fast", {**rl_config.PRESETS["fast"], **small})
+    out = tmp_path / "run"
+    camera, arm = "reconstructed:noise=on,noise.dropout=0.05", "ur5e:kp=300"
+    args = ["train", "--out", str(out), "--steps", "4", "--envs", "2", "--demos", "0",
+            "--eval-every", "4", "--no-progress", "--obs", camera, "--robot", arm]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    env = read_header(out / "policy.safetensors")["env_config"]
+    assert (env["height_source"], env["robot"]) == ("reconstructed", "ur5e")
+    assert dict(map(tuple, env["height_source_options"])) == {
+        "noise": "on",
+        "noise.dropout": "0.05",
+    }
+    assert dict(map(tuple, env["robot_options"])) == {"kp": "300"}
+    bad = CliRunner().invoke(app, ["train", "--out", str(tmp_path / "b"), "--robot", "ur5e:kq=1"])
+    assert bad.exit_code == 1 and "unknown option 'kq' of robot 'ur5e'" in bad.output

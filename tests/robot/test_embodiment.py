@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
@@ -20,14 +18,11 @@ from sandshape.sim import SandSim
 ENV = EnvConfig()
 
 
-def with_robot(robot: RobotConfig) -> SimpleNamespace:
-    """An environment config carrying ``robot_config`` (the field the env will grow)."""
-    return SimpleNamespace(
-        sand=ENV.sand,
-        workspace_low=ENV.workspace_low,
-        workspace_high=ENV.workspace_high,
-        robot_config=robot,
-    )
+def test_robot_options_of_the_env_build_the_arm_settings():
+    env = EnvConfig(robot="ur5e:kp=300,ticks_per_step=2")
+    arm = UR5eEmbodiment(env, 1)
+    assert (arm.robot.kp, arm.robot.ticks_per_step) == (300.0, 2)
+    assert UR5eEmbodiment(ENV, 1).robot == RobotConfig()  # a kinematic env: the defaults
 
 
 def started(batch: int, start=(0.16, 0.16, 0.10)):
@@ -68,7 +63,7 @@ def test_move_tracks_a_one_centimetre_command_within_a_tenth_of_a_millimetre():
 
 def test_tracking_lags_a_large_command_as_a_critically_damped_20hz_osc():
     robot = RobotConfig(ticks_per_step=1)
-    arm = UR5eEmbodiment(with_robot(robot), 1)
+    arm = UR5eEmbodiment(ENV, 1, config=robot)
     sim = SandSim(ENV.sand, batch_size=1)
     start = arm.reset(sim, np.array([[0.16, 0.16, 0.10]]), np.array([0]))
     moved = arm.move(sim, start + [0.04, 0.0, 0.0])
@@ -95,7 +90,7 @@ def test_bad_target_shape_and_unreachable_workspace_are_config_errors():
     with pytest.raises(ConfigError):
         arm.move(sim, np.zeros((3, 3)))
     with pytest.raises(ConfigError, match="workspace"):
-        UR5eEmbodiment(with_robot(RobotConfig(base_position=(0.16, -0.9, 0.0))), 1)
+        UR5eEmbodiment(ENV, 1, config=RobotConfig(base_position=(0.16, -0.9, 0.0)))
 
 
 def test_boxes_are_independent_and_runs_deterministic():
