@@ -4,14 +4,32 @@ Methods, height sources and embodiments are each a :class:`Registry`. Registerin
 string; the module is imported the first time the name is used, so a strategy that needs torch
 loads torch only when it is chosen, and a kind whose module is not installed yet fails with one
 clear :class:`~sandshape.errors.ConfigError` instead of a traceback.
+
+Installed packages add names through package entry points (``importlib.metadata``), in the
+groups :data:`METHOD_GROUP`, :data:`HEIGHT_SOURCE_GROUP` and :data:`EMBODIMENT_GROUP`; for
+example in a plug-in's ``pyproject.toml``::
+
+    [project.entry-points."sandshape.methods"]
+    idle = "my_package.strategies:IdleStrategy"
+
+They are read the first time a registry is asked for a name, in every process (worker
+processes of a parallel evaluation too); a name registered in code wins over an entry point.
 """
 
 from __future__ import annotations
 
 import importlib
+import warnings
 from typing import Any
 
 from sandshape.errors import ConfigError
+
+METHOD_GROUP = "sandshape.methods"
+"""Entry-point group of strategies (``--method``)."""
+HEIGHT_SOURCE_GROUP = "sandshape.height_sources"
+"""Entry-point group of height sources (``--obs``)."""
+EMBODIMENT_GROUP = "sandshape.embodiments"
+"""Entry-point group of embodiments (``--robot``)."""
 
 
 def load_entry_point(entry_point: str) -> Any:
@@ -47,13 +65,37 @@ class Registry:
         What the names denote, used in error messages ("method", "height source", ...).
     entries : dict, optional
         Initial ``name -> "module:attribute"`` pairs.
+    group : str, optional
+        Entry-point group whose installed entries are added on first use.
     """
 
-    def __init__(self, kind: str, entries: dict[str, str] | None = None) -> None:
+    def __init__(
+        self, kind: str, entries: dict[str, str] | None = None, group: str | None = None
+    ) -> None:
         self.kind = kind
+        self.group = group
+        self._discovered = group is None
         self._entries: dict[str, str] = {}
         for name, entry_point in (entries or {}).items():
             self.register(name, entry_point)
+
+    def _discover(self) -> None:
+        """Add the installed entry points of ``group`` once; a name already taken keeps its
+        entry (a broken or clashing plug-in cannot replace a built-in kind)."""
+        if self._discovered:
+            return
+        self._discovered = True
+        from importlib.metadata import entry_points
+
+        for found in entry_points(group=self.group):
+            key = self.normalise(found.name)
+            if key not in self._entries:
+                try:
+                    self.register(key, found.value)
+                except ConfigError as err:
+                    warnings.warn(
+                        f"ignoring {self.kind} entry point {found.name!r}: {err}", stacklevel=2
+                    )
 
     def register(self, name: str, entry_point: str, *, overwrite: bool = False) -> None:
         """Add ``name`` -> ``entry_point`` (``"module:attribute"``); nothing is imported."""
@@ -79,12 +121,15 @@ class Registry:
         return str(name).strip().lower()
 
     def names(self) -> list[str]:
-        """Registered names, in registration order."""
+        """Registered names, in registration order (entry points after the built-in ones)."""
+        self._discover()
         return list(self._entries)
 
     def entry_point(self, name: str) -> str:
         """The entry point of ``name``; ConfigError naming the choices when it is unknown."""
         key = self.normalise(name)
+        if key not in self._entries:
+            self._discover()
         if key not in self._entries:
             raise ConfigError(
                 f"unknown {self.kind} {name!r}; choose from " + ", ".join(self._entries)
@@ -92,7 +137,11 @@ class Registry:
         return self._entries[key]
 
     def __contains__(self, name: object) -> bool:
-        return isinstance(name, str) and self.normalise(name) in self._entries
+        if not isinstance(name, str):
+            return False
+        if self.normalise(name) not in self._entries:
+            self._discover()
+        return self.normalise(name) in self._entries
 
     def load(self, name: str) -> Any:
         """Import and return what ``name`` points to.

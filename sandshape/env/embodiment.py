@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from sandshape.registry import Registry
+from sandshape.registry import EMBODIMENT_GROUP, Registry
 
 if TYPE_CHECKING:
     from sandshape.env.config import EnvConfig
@@ -95,6 +95,7 @@ EMBODIMENTS = Registry(
         "kinematic": "sandshape.env.embodiment:KinematicEmbodiment",
         "ur5e": "sandshape.robot.embodiment:UR5eEmbodiment",
     },
+    group=EMBODIMENT_GROUP,
 )
 """Robot name -> ``"module:Class"``, the class built as ``Cls(env_config, batch_size)``."""
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from sandshape.registry import Registry
+from sandshape.registry import HEIGHT_SOURCE_GROUP, Registry
 
 if TYPE_CHECKING:
     from sandshape.env.config import EnvConfig
@@ -68,6 +68,7 @@ HEIGHT_SOURCES = Registry(
         "privileged": "sandshape.env.height_source:PrivilegedHeights",
         "reconstructed": "sandshape.perception.source:ReconstructedHeights",
     },
+    group=HEIGHT_SOURCE_GROUP,
 )
 """Height-source name -> ``"module:Class"``, the class built as ``Cls(env_config, batch_size)``."""
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from sandshape.episodes.strategy import Strategy
 from sandshape.errors import ConfigError
 from sandshape.options import config_from_options, split_option
-from sandshape.registry import Registry
+from sandshape.registry import METHOD_GROUP, Registry
 
 METHODS = Registry(
     "method",
@@ -34,6 +34,7 @@ METHODS = Registry(
         "mpc": "sandshape.planners.mpc:MpcStrategy",
         "rl": "sandshape.rl.strategy:RlStrategy",
     },
+    group=METHOD_GROUP,
 )
 """Method name -> ``"module:StrategyClass"``; imported only when the method is used."""
 
@@ -42,8 +43,9 @@ def register_method(name: str, entry_point: str, *, overwrite: bool = False) -> 
     """Make method ``name`` (case-insensitive) build ``entry_point`` = ``"module:Class"``.
 
     The class is imported the first time the method is used, so registering is free. Worker
-    processes of a parallel evaluation start fresh: register in a module they import too (or
-    add the name to :data:`METHODS` in this file).
+    processes of a parallel evaluation start fresh and do not see a name registered at run
+    time: an installed package declares it as an entry point of group ``sandshape.methods``
+    instead (see :mod:`sandshape.registry`), which every process reads.
     """
     METHODS.register(name, entry_point, overwrite=overwrite)
 
