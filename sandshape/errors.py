@@ -1,4 +1,5 @@
-"""Errors meant for users: the CLI prints them as one line and exits non-zero."""
+"""Every error meant for users, in one module under one base class: the CLI prints a
+:class:`SandshapeError` as one ``error:`` line and exits non-zero."""
 
 
 class SandshapeError(Exception):
@@ -15,3 +16,20 @@ class ConfigError(SandshapeError, ValueError):
 
 class OutputError(SandshapeError, OSError):
     """An output cannot be written where asked (collision, bad folder, full disk, ...)."""
+
+
+class PolicyFileError(SandshapeError, ValueError):
+    """A policy file is missing, corrupt, truncated, foreign or does not match its header."""
+
+
+class UnreachableError(SandshapeError, ValueError):
+    """A tool position the UR5e cannot reach with the tool vertical (or a trajectory through
+    one)."""
+
+
+class TrajectoryFileError(SandshapeError, ValueError):
+    """A trajectory CSV or its JSON is missing, malformed, or breaks the robot's limits."""
+
+
+class PerceptionInputError(SandshapeError, ValueError):
+    """A depth image or calibration file is missing, malformed or inconsistent."""

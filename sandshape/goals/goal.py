@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from sandshape.errors import ConfigError
+from sandshape.goals.families import family_dtype, family_names
 from sandshape.goals.rules import (  # noqa: F401  (re-exported: the goal module's vocabulary)
     FAMILIES,
     GOAL_MASK_TOL,
@@ -69,8 +70,8 @@ class Goal:
         heights = _frozen(self.heights)
         if heights.ndim != 2:
             raise ConfigError(f"goal heights must be 2-D (H, W), got shape {heights.shape}")
-        if self.family not in FAMILIES:
-            raise ConfigError(f"goal family must be one of {FAMILIES}, got {self.family!r}")
+        if self.family not in family_names():
+            raise ConfigError(f"goal family must be one of {family_names()}, got {self.family!r}")
         object.__setattr__(self, "heights", heights)
         object.__setattr__(self, "cell_size", float(self.cell_size))
         object.__setattr__(self, "h0", float(self.h0))
@@ -151,10 +152,10 @@ class GoalSet:
                 f"goal set metadata lengths differ: {n} height maps, {len(families)} families, "
                 f"{len(seeds)} seeds, {len(params)} params"
             )
-        unknown = sorted(set(families.tolist()) - set(FAMILIES))
+        unknown = sorted(set(families.tolist()) - set(family_names()))
         if unknown:
-            raise ConfigError(f"unknown goal families {unknown}; expected {FAMILIES}")
-        families = families.astype(f"<U{max(len(f) for f in FAMILIES)}")
+            raise ConfigError(f"unknown goal families {unknown}; expected {family_names()}")
+        families = families.astype(family_dtype(families.tolist()))
         families.flags.writeable = False
         seeds.flags.writeable = False
         self.heights = heights

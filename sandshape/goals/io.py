@@ -31,6 +31,7 @@ import numpy as np
 from sandshape.atomic import atomic_write, real_path
 from sandshape.errors import GoalFileError
 from sandshape.goals.box import sand_config_for
+from sandshape.goals.families import family_dtype
 from sandshape.goals.goal import GOAL_MASK_TOL, Goal, GoalSet
 from sandshape.goals.viability import warn_if_not_viable
 from sandshape.sim.config import SandConfig
@@ -92,7 +93,7 @@ def save_goal_set(goals: GoalSet, path: str | Path) -> Path:
             "heights": np.ascontiguousarray(goals.heights, dtype="<f8"),
             "cell_size": np.array(goals.cell_size, dtype="<f8"),
             "h0": np.array(goals.h0, dtype="<f8"),
-            "families": np.asarray(goals.families, dtype="<U9"),
+            "families": np.asarray(goals.families, dtype=family_dtype(goals.families)),
             "seeds": np.asarray(goals.seeds, dtype="<i8"),
             "params": _text(json.dumps(goals.params, sort_keys=True, allow_nan=False)),
         },
@@ -115,7 +116,7 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
                 "heights": np.ascontiguousarray(goal.heights, dtype="<f8"),
                 "cell_size": np.array(goal.cell_size, dtype="<f8"),
                 "h0": np.array(goal.h0, dtype="<f8"),
-                "families": np.asarray([goal.family], dtype="<U9"),
+                "families": np.asarray([goal.family], dtype=family_dtype([goal.family])),
                 "seeds": np.asarray([goal.seed], dtype="<i8"),
                 "params": _text(json.dumps([goal.params], sort_keys=True, allow_nan=False)),
             },

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.errors import ConfigError
+from sandshape.goals.families import family as family_entry
+from sandshape.goals.families import generated_families
 from sandshape.goals.fresco import procedural_fresco_heights
 from sandshape.goals.goal import PLACEMENT_WINDOW, Goal, GoalSet
 from sandshape.goals.quantise import quantise_heights, quantise_params
@@ -26,8 +28,8 @@ from sandshape.goals.raster import (  # noqa: F401  (re-exported)
 from sandshape.goals.viability import goal_rule_violations, make_viable
 from sandshape.sim.config import SandConfig
 
-#: The generated families, in the order ``"all"`` produces them.
-GENERATED_FAMILIES = ("rectangle", "l", "polygon", "fresco")
+#: The built-in generated families, in the order ``"all"`` produces them.
+GENERATED_FAMILIES = generated_families()
 
 #: Drawn ranges [mm]. L bar thickness depends on the split.
 RECTANGLE_SIDE_MM = (40.0, 60.0)
@@ -47,7 +49,6 @@ POLYGON_MAX_DEPTH_MM = 30.0
 #: Redraws allowed before a generator gives up.
 MAX_ATTEMPTS = 200
 
-_FAMILY_CODES = {name: code for code, name in enumerate(GENERATED_FAMILIES)}
 _SPLITS = ("train", "test")
 
 Draw = tuple[np.ndarray, dict]
@@ -133,14 +134,6 @@ def _fresco(rng: np.random.Generator, config: SandConfig, split: str) -> Draw:
     return procedural_fresco_heights(rng, config)
 
 
-_GENERATORS: dict[str, Callable[[np.random.Generator, SandConfig, str], Draw]] = {
-    "rectangle": _rectangle,
-    "l": _l_shape,
-    "polygon": _polygon,
-    "fresco": _fresco,
-}
-
-
 def finish_goal(draw: Callable[[], Draw], family: str, config: SandConfig, seed: int = -1) -> Goal:
     """Draw until a shape passes the goal rules once made viable; return it as a ``Goal``.
 
@@ -185,15 +178,15 @@ def generate_goal(
     """
     config = config or SandConfig()
     _check_split(split)
-    if family not in _GENERATORS:
-        raise ConfigError(f"unknown goal family {family!r}; expected one of {GENERATED_FAMILIES}")
+    if family not in generated_families():
+        raise ConfigError(f"unknown goal family {family!r}; expected one of {generated_families()}")
     rows, cols = config.grid_shape
     if min(rows, cols) < PLACEMENT_WINDOW:
         raise ConfigError(
             f"grid {rows} x {cols} is smaller than the {PLACEMENT_WINDOW} x {PLACEMENT_WINDOW} "
             "placement window that generated goals must fit"
         )
-    generator = _GENERATORS[family]
+    generator = family_entry(family).draw_function()
     goal = finish_goal(lambda: generator(rng, config, split), family, config, seed)
     return Goal(goal.heights, goal.cell_size, goal.h0, family, seed, goal.params | {"split": split})
 
@@ -204,7 +197,7 @@ def goal_seed(seed: int, family: str, index: int) -> int:
     Derived with ``numpy.random.SeedSequence`` so goal ``i`` is the same whatever the count;
     ``numpy.random.default_rng(goal_seed(...))`` regenerates that goal.
     """
-    state = np.random.SeedSequence([int(seed), _FAMILY_CODES[family], int(index)])
+    state = np.random.SeedSequence([int(seed), family_entry(family).seed_code, int(index)])
     return int(state.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
 
 
@@ -237,10 +230,10 @@ def generate_goal_set(
     """
     config = config or SandConfig()
     _check_split(split)
-    families = GENERATED_FAMILIES if family == "all" else (family,)
-    if any(f not in _GENERATORS for f in families):
+    families = generated_families() if family == "all" else (family,)
+    if any(f not in generated_families() for f in families):
         raise ConfigError(
-            f"unknown goal family {family!r}; expected one of {GENERATED_FAMILIES} or 'all'"
+            f"unknown goal family {family!r}; expected one of {generated_families()} or 'all'"
         )
     if int(count) != count or count < 1:
         raise ConfigError(f"count must be a positive integer, got {count}")

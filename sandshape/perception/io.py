@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sandshape.errors import ConfigError, SandshapeError
+from sandshape.errors import ConfigError, PerceptionInputError
 from sandshape.perception.camera import Intrinsics, Pose
 
 #: Metres per unit of a 16-bit depth PNG.
@@ -38,10 +38,6 @@ PNG_DEPTH_SCALE = 0.001
 
 #: A depth above this [m] in a metres ``.npy`` is surely millimetres.
 MAX_METRES = 20.0
-
-
-class PerceptionInputError(SandshapeError, ValueError):
-    """A depth image or calibration file is missing, malformed or inconsistent."""
 
 
 def _exists(path: Path) -> Path:

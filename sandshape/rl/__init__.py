@@ -4,8 +4,8 @@ Importing this package is light; torch and Stable-Baselines3 load only in the mo
 them (:mod:`sandshape.rl.encoders`, :mod:`sandshape.rl.policy_file`, :mod:`sandshape.rl.train`).
 """
 
+from sandshape.rl.algos import ALGORITHMS, ALGOS, Algorithm
 from sandshape.rl.config import (
-    ALGORITHMS,
     PRESETS,
     VARIANTS,
     EncoderSpec,
@@ -16,6 +16,8 @@ from sandshape.rl.errors import PolicyFileError
 
 __all__ = [
     "ALGORITHMS",
+    "ALGOS",
+    "Algorithm",
     "PRESETS",
     "VARIANTS",
     "EncoderSpec",

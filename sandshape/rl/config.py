@@ -11,9 +11,7 @@ from typing import Any
 
 from sandshape.env.config import EnvConfig, RewardConfig, ShapingReward
 from sandshape.errors import ConfigError
-
-ALGORITHMS = ("tqc", "sac", "td3")
-"""Off-policy algorithms ``sandshape train`` knows."""
+from sandshape.rl.algos import algorithm
 
 
 @dataclass(frozen=True)
@@ -213,8 +211,7 @@ class TrainConfig:
             object.__setattr__(self, "reward", ShapingReward(reward).value)
         except ValueError:
             raise ConfigError(f"unknown reward {self.reward!r} (delta, prog)") from None
-        if self.algo not in ALGORITHMS:
-            raise ConfigError(f"unknown algorithm {self.algo!r}; choose from tqc, sac, td3")
+        algorithm(self.algo)  # unknown -> ConfigError naming the choices
         encoder_spec(self.encoder)
         self.env_config()  # an unknown height source, robot or option of theirs fails here
         from sandshape.rl.demos import make_demonstrator

@@ -1,7 +1,5 @@
-"""Errors of the learning half."""
+"""Errors of the learning half, re-exported from :mod:`sandshape.errors` where they live."""
 
-from sandshape.errors import SandshapeError
+from sandshape.errors import PolicyFileError
 
-
-class PolicyFileError(SandshapeError, ValueError):
-    """A policy file is missing, corrupt, truncated, foreign or does not match its header."""
+__all__ = ["PolicyFileError"]

@@ -24,7 +24,8 @@ from sandshape.atomic import write_bytes_atomic
 from sandshape.env.config import EnvConfig
 from sandshape.env.observations import action_space, observation_space
 from sandshape.errors import ConfigError
-from sandshape.rl.config import ALGORITHMS, EncoderSpec
+from sandshape.rl.algos import ALGORITHMS, algorithm
+from sandshape.rl.config import EncoderSpec
 from sandshape.rl.encoders import MapEncoder
 from sandshape.rl.errors import PolicyFileError
 from sandshape.rl.serialize import env_config_from_dict, env_config_to_dict
@@ -79,13 +80,7 @@ class PolicySpec:
 
 def policy_class(algo: str):
     """The SB3 policy class of ``algo``."""
-    if algo == "tqc":
-        from sb3_contrib.tqc.policies import MultiInputPolicy
-    elif algo == "sac":
-        from stable_baselines3.sac.policies import MultiInputPolicy
-    else:
-        from stable_baselines3.td3.policies import MultiInputPolicy
-    return MultiInputPolicy
+    return algorithm(algo).policy_class()
 
 
 def build_actor(spec: PolicySpec) -> nn.Module:
@@ -212,7 +207,10 @@ def actor_actions(
     """Actions ``(B, 3)`` in [-1, 1] for a batched observation, one forward pass."""
     tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
     with torch.no_grad():
-        actions = actor(tensors) if algo == "td3" else actor(tensors, deterministic=deterministic)
+        if algorithm(algo).stochastic:
+            actions = actor(tensors, deterministic=deterministic)
+        else:
+            actions = actor(tensors)
     return actions.numpy().astype(np.float64)
 
 
@@ -229,9 +227,7 @@ def import_sb3_zip(
             "an SB3 .zip unpickles Python objects on load, which can run arbitrary code; pass "
             "--trust only for a file from a source you trust"
         )
-    if algo not in ALGORITHMS:
-        raise ConfigError(f"unknown algorithm {algo!r}; choose from tqc, sac, td3")
-    model_class = _model_class(algo)
+    model_class = algorithm(algo).model_class()
     try:
         model = model_class.load(str(zip_path), device="cpu")
     except Exception as err:
@@ -243,13 +239,3 @@ def import_sb3_zip(
     env_config = getattr(model, "sandshape_env_config", None) or EnvConfig()
     spec = PolicySpec(algo, extractor.spec, net_arch, env_config)
     return save_policy(out, model.actor, spec, {**provenance, "imported_from": str(zip_path)})
-
-
-def _model_class(algo: str):
-    if algo == "tqc":
-        from sb3_contrib import TQC
-
-        return TQC
-    from stable_baselines3 import SAC, TD3
-
-    return {"sac": SAC, "td3": TD3}[algo]

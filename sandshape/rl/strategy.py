@@ -9,6 +9,7 @@ import numpy as np
 
 from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.errors import ConfigError
+from sandshape.rl.algos import algorithm
 
 DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "default.safetensors"
 """The policy shipped with sandshape (``--method rl``)."""
@@ -99,7 +100,7 @@ class RlStrategy(Strategy):
         tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
         actor = self.policy.actor
         with torch.no_grad():
-            if self.policy.spec.algo == "td3":
+            if not algorithm(self.policy.spec.algo).stochastic:
                 mean = actor(tensors).numpy().astype(np.float64)
                 return np.clip(mean + 0.1 * noise, -1.0, 1.0)
             mean, log_std, _ = actor.get_action_dist_params(tensors)

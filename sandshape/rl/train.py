@@ -33,6 +33,7 @@ from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet
 from sandshape.planners.bcpp import BcppStrategy
 from sandshape.rl import checkpoint as ckpt
+from sandshape.rl.algos import algorithm, algorithm_of
 from sandshape.rl.buffer import CompactReplayBuffer
 from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
@@ -104,30 +105,20 @@ def peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 
 
-def model_class(algo: str):
-    """The SB3 algorithm class of ``algo``."""
-    if algo == "tqc":
-        from sb3_contrib import TQC
-
-        return TQC
-    from stable_baselines3 import SAC, TD3
-
-    return {"sac": SAC, "td3": TD3}[algo]
-
-
 def build_model(config: TrainConfig, env, tensorboard: Path | None):
     """The SB3 model of ``config`` on ``env`` (a VecEnv), with the compact replay buffer."""
     extra: dict[str, Any] = {"n_critics": config.n_critics}
     algo_kwargs: dict[str, Any] = {}
-    if config.algo == "tqc":
+    algo = algorithm(config.algo)
+    if algo.quantiles:
         extra["n_quantiles"] = config.n_quantiles
         algo_kwargs["top_quantiles_to_drop_per_net"] = config.top_quantiles_to_drop
-    if config.algo in ("tqc", "sac"):
+    if algo.entropy:
         algo_kwargs["ent_coef"] = config.ent_coef
     noise = None
     if config.action_noise > 0:
         noise = NormalActionNoise(np.zeros(3), np.full(3, config.action_noise))
-    model = model_class(config.algo)(
+    model = algo.model_class()(
         "MultiInputPolicy",
         env,
         learning_rate=config.learning_rate,
@@ -202,7 +193,7 @@ def cloning_step(
     obs = {k: torch.as_tensor(v) for k, v in obs_np.items()}
     target = torch.as_tensor(actions_np)
     actor = model.actor
-    if model.__class__.__name__ == "TD3":
+    if not algorithm_of(model).stochastic:
         loss = torch.nn.functional.mse_loss(actor(obs), target)
     else:
         mean, log_std_out, _ = actor.get_action_dist_params(obs)

@@ -16,7 +16,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from sandshape.errors import ConfigError, SandshapeError
+from sandshape.errors import (  # noqa: F401  (re-exported where the robot code raises them)
+    ConfigError,
+    TrajectoryFileError,
+    UnreachableError,
+)
 
 DH_A = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
 """UR5e standard DH link lengths ``a_i`` [m]."""
@@ -30,11 +34,6 @@ LINK_MASSES = (3.761, 8.058, 2.846, 1.37, 1.3, 0.365)
 each over a uniform capsule along its link (the inertia approximation)."""
 TOOL_MASS = 0.16
 """Mass of the 2 x 2 x 15 cm aluminium tool [kg] (2700 kg/m^3, solid)."""
-
-
-class UnreachableError(SandshapeError, ValueError):
-    """A tool position the UR5e cannot reach with the tool vertical (or a trajectory through
-    one)."""
 
 
 @dataclass(frozen=True)
@@ -195,7 +194,3 @@ class RobotConfig:
             if isinstance(value, list):
                 values[name] = tuple(value)
         return RobotConfig(**values)
-
-
-class TrajectoryFileError(SandshapeError, ValueError):
-    """A trajectory CSV or its JSON is missing, malformed, or breaks the robot's limits."""
