@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from sandshape.cli import app
@@ -8,6 +9,7 @@ from sandshape.cli import app
 runner = CliRunner()
 
 
+@pytest.mark.slow
 def test_evaluate_writes_table_json_csv_and_plots(tmp_path, small_goals):
     goals = small_goals.save(tmp_path / "goals.npz")
     result = runner.invoke(
@@ -109,6 +111,7 @@ def _evaluate(tmp_path, goals, name: str, *flags: str) -> dict:
     return data
 
 
+@pytest.mark.slow
 def test_evaluate_through_the_arm_and_the_camera(tmp_path, small_goals):
     goals = small_goals.save(tmp_path / "goals.npz")
     point = _evaluate(tmp_path, goals, "point")
@@ -131,6 +134,7 @@ def test_evaluate_through_the_arm_and_the_camera(tmp_path, small_goals):
     assert "tracking_error_mm" in (tmp_path / "arm.csv").read_text().splitlines()[0]
 
 
+@pytest.mark.slow
 def test_evaluate_takes_camera_and_arm_options_and_records_them(tmp_path, small_goals):
     goals = str(tmp_path / "g.npz")
     small_goals.save(goals)

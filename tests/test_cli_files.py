@@ -88,6 +88,7 @@ def test_output_under_a_regular_file_in_every_writing_command(tmp_path, goal_npy
         _fails_in_one_line(result, "is a regular file")
 
 
+@pytest.mark.slow
 def test_full_disk_in_every_writing_command(tmp_path, goal_npy, goal_set_file, monkeypatch):
     def full(_fd):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -254,6 +255,7 @@ def cpu_hog():
         hog.wait()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [8.0, 3.0, 1.5])
 def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s, cpu_hog):
     """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation, or while the
@@ -306,6 +308,7 @@ def test_tiny_cell_size_error_says_what_the_file_asks_for(tmp_path):
     assert "sweep_step" not in result.output
 
 
+@pytest.mark.slow
 def test_missing_folders_are_created_and_said(tmp_path):
     out = tmp_path / "new" / "deeper" / "stroke.png"
     result = runner.invoke(app, ["demo", "--out", str(out)])

@@ -50,6 +50,7 @@ def test_rand_is_simulated_with_its_tool_path_and_plot(tmp_path, goal):
     assert data["tracking_error_mm"] == 0.0
 
 
+@pytest.mark.slow
 def test_bcpp_through_the_arm_with_a_trajectory(tmp_path, goal):
     out, traj = tmp_path / "b.json", tmp_path / "traj.csv"
     args = ["plan", str(goal), "--simulate", "--robot", "ur5e", "--out", str(out)]

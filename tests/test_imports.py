@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 HEAVY = ("torch", "stable_baselines3", "sb3_contrib")
 
 
@@ -14,6 +16,7 @@ def _run(code: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_library_imports_do_not_load_torch_or_sb3():
     loaded = _run(
         "import json, sys\n"
@@ -26,6 +29,7 @@ def test_library_imports_do_not_load_torch_or_sb3():
     assert loaded == []
 
 
+@pytest.mark.slow
 def test_import_sandshape_registers_the_env_cheaply():
     result = _run(
         "import json, sys\n"
@@ -50,6 +54,7 @@ def test_import_sandshape_registers_the_env_cheaply():
     ]
 
 
+@pytest.mark.slow
 def test_sb3_vec_env_loads_on_first_use():
     loaded = _run(
         "import json, sys\n"

@@ -10,6 +10,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 PLUGIN = '''
@@ -54,6 +56,7 @@ def install_plugin(site: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_entry_point_planner_runs_in_two_workers(tmp_path, small_goals):
     site = tmp_path / "site"
     site.mkdir()

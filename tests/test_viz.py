@@ -87,6 +87,7 @@ def test_rejects_non_2d_maps(tmp_path):
         save_height_map_png(tmp_path / "x.png", np.zeros((2, 3, 4)))
 
 
+@pytest.mark.slow
 def test_every_plot_has_one_origin(monkeypatch, tmp_path):
     """Gallery, episode and plan plots all put row 0 at the bottom (y up), no pyplot state."""
     from sandshape import viz

@@ -26,6 +26,17 @@ from sandshape.errors import ConfigError
 from sandshape.options import config_from_options, split_option
 from sandshape.registry import METHOD_GROUP, Registry
 
+__all__ = [
+    "METHODS",
+    "MethodSpec",
+    "check_methods",
+    "make_strategy",
+    "method_names",
+    "parse_methods",
+    "register_method",
+    "strategy_class",
+]
+
 METHODS = Registry(
     "method",
     {

@@ -1,10 +1,12 @@
 """The batched VecEnv plugs into Stable-Baselines3 training as it is."""
 
+import pytest
 from sb3_contrib import TQC
 
 from sandshape.env import SandShapingVecEnv
 
 
+@pytest.mark.slow
 def test_tqc_trains_a_few_hundred_steps_on_the_vec_env(small_goals):
     vec = SandShapingVecEnv(4, goals=small_goals)
     vec.seed(0)

@@ -26,6 +26,7 @@ def test_same_seed_same_json(small_goals):
     assert _comparable(other) != _comparable(first)
 
 
+@pytest.mark.slow
 def test_batching_and_workers_do_not_change_results(small_goals):
     serial = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, batch_size=6))
     small_batches = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, batch_size=2))

@@ -129,6 +129,7 @@ def test_registered_method_is_lazy_and_evaluated(registered, small_goals):
         register_method("rand", "sandshape.planners.bcpp:BcppStrategy")
 
 
+@pytest.mark.slow
 def test_options_reach_the_workers(small_goals):
     methods = "bcpp:tool_depth=lowest;rand:steps=12"
     serial = evaluate(methods, small_goals, EvalConfig(episodes=4, seed=2, batch_size=2))

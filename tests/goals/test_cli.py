@@ -5,6 +5,7 @@ from __future__ import annotations
 import filecmp
 
 import numpy as np
+import pytest
 from goal_helpers import pit
 from typer.testing import CliRunner
 
@@ -16,6 +17,7 @@ from sandshape.sim import SandConfig
 runner = CliRunner()
 
 
+@pytest.mark.slow
 def test_generate_show_and_check(tmp_path):
     out = tmp_path / "g.npz"
     args = ["generate", "--type", "all", "--count", "3", "--seed", "7", "--out", str(out)]

@@ -41,6 +41,7 @@ def test_test_set_is_the_benchmark(test_set):
 @pytest.mark.parametrize(
     ("split", "count", "seed"), [("test", 100, TEST_SEED), ("train", 500, TRAIN_SEED)]
 )
+@pytest.mark.slow
 def test_every_shipped_goal_regenerates_bit_for_bit(split, count, seed, tmp_path):
     """All goals of both sets, by the goals/README.md commands, equal the shipped bytes."""
     shipped = load_goal_set(default_goal_set_path(split))

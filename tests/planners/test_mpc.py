@@ -179,6 +179,7 @@ def test_goal_area_error_reads_like_height_diff_without_piles():
     np.testing.assert_allclose(goal_area_error_mm(goals, heights, masks, H0), [4.1])
 
 
+@pytest.mark.slow
 def test_plan_command_runs_mpc_and_plots_the_executed_path(tmp_path):
     import json
 

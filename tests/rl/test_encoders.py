@@ -61,6 +61,7 @@ def test_bad_encoder_specs_are_refused():
         encoder_spec("vit")
 
 
+@pytest.mark.slow
 def test_sb3_multi_input_policy_trains_on_the_vec_env_with_unnormalised_maps(small_goals):
     # normalize_images=False would send the 32 x 32 maps into NatureCNN, which cannot take
     # them; with the MapEncoder the stock MultiInputPolicy trains.

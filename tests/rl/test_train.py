@@ -29,6 +29,7 @@ def small_goals_module():
     return GoalSet.from_goals([g for part in parts for g in part])
 
 
+@pytest.mark.slow
 def test_short_run_goes_through_warm_start_validation_and_checkpoints(finished_run):
     out, result = finished_run
     assert result.steps == 160 and not result.interrupted
@@ -58,6 +59,7 @@ def test_short_run_goes_through_warm_start_validation_and_checkpoints(finished_r
     assert prov["git_revision"]
 
 
+@pytest.mark.slow
 def test_resume_continues_the_step_count(finished_run, small_goals_module, tmp_path):
     out, first = finished_run
     resumed = tmp_path / "resumed"
@@ -74,6 +76,7 @@ def test_resume_continues_the_step_count(finished_run, small_goals_module, tmp_p
     assert trainer.model.replay_buffer.demo_rows == 2 * 40  # 8 episodes of 4 envs, 40 steps
 
 
+@pytest.mark.slow
 def test_interrupt_saves_a_resumable_checkpoint(small_goals_module, tmp_path, monkeypatch):
     calls = {"n": 0}
 
@@ -143,6 +146,7 @@ def test_cli_train_errors_are_one_line(tmp_path):
         assert len(result.output.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_quantised_replay_keeps_training_inputs_close(finished_run):
     out, _ = finished_run
     with np.load(out / "replay.npz", allow_pickle=False) as data:
@@ -150,6 +154,7 @@ def test_quantised_replay_keeps_training_inputs_close(finished_run):
         assert data["obs.goal_mask"].dtype == np.uint8
 
 
+@pytest.mark.slow
 def test_camera_and_arm_options_from_the_cli_are_in_the_policy_header(tmp_path, monkeypatch):
     from sandshape.rl import config as rl_config
     from sandshape.rl.policy_file import read_header

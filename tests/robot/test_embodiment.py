@@ -123,6 +123,7 @@ def bcpp_batches(small_goals):
     return point, replace(point, config=replace(ENV, robot="ur5e"))
 
 
+@pytest.mark.slow
 def test_bcpp_through_the_arm_shapes_like_the_point_tool(bcpp_batches):
     from sandshape.episodes.run import rollout
     from sandshape.planners import BcppStrategy

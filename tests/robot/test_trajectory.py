@@ -124,6 +124,7 @@ def test_replay_passes_every_waypoint_and_shapes_the_sand(traj, goal):
     assert result.in_sand.any() and not result.in_sand[-1]
 
 
+@pytest.mark.slow
 def test_execute_dry_run_reports_tracking_and_metrics(goal, tmp_path):
     plan = plan_bcpp(goal.heights, goal.mask(), START, SandConfig())
     traj, meta = export_plan(plan.start, plan.waypoints, tmp_path / "traj.csv")
