@@ -58,9 +58,9 @@ def evaluate(
 
     from sandshape.atomic import Output, created_folders, prepare_outputs
     from sandshape.env.config import EnvConfig
+    from sandshape.episodes.methods import check_methods
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
-    from sandshape.episodes.methods import check_methods
     from sandshape.goals import default_goal_set_path, load_goal_set
 
     if episodes > max_episodes:
