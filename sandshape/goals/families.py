@@ -32,11 +32,15 @@ class Family:
         generated ("user").
     code : int or None
         Seed code; None: the CRC-32 of ``name``.
+    from_mesh : str or None
+        ``"module:function"`` building a goal from a mesh file,
+        ``(mesh, sand_config, rng=, seed=) -> Goal``, for families that can (fresco).
     """
 
     name: str
     generator: str | None = None
     code: int | None = None
+    from_mesh: str | None = None
 
     @property
     def seed_code(self) -> int:
@@ -53,6 +57,12 @@ class Family:
             raise ConfigError(f"goal family {self.name!r} is not generated")
         return load_entry_point(self.generator)
 
+    def mesh_function(self) -> Callable[..., Any]:
+        """The mesh-to-goal function (imported on first use)."""
+        if self.from_mesh is None:
+            raise ConfigError(f"goal family {self.name!r} is not made from meshes")
+        return load_entry_point(self.from_mesh)
+
 
 _TABLE: dict[str, Family] = {
     family.name: family
@@ -60,7 +70,12 @@ _TABLE: dict[str, Family] = {
         Family("rectangle", "sandshape.goals.shapes:_rectangle", 0),
         Family("l", "sandshape.goals.shapes:_l_shape", 1),
         Family("polygon", "sandshape.goals.shapes:_polygon", 2),
-        Family("fresco", "sandshape.goals.shapes:_fresco", 3),
+        Family(
+            "fresco",
+            "sandshape.goals.shapes:_fresco",
+            3,
+            from_mesh="sandshape.goals.fresco:fragment_goal_from_mesh",
+        ),
         Family("user"),  # a goal loaded from a plain height map
     )
 }

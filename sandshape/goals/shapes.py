@@ -247,11 +247,10 @@ def generate_goal_set(
     for fam, index in jobs:
         child = goal_seed(seed, fam, index)
         rng = np.random.default_rng(child)
-        if fam == "fresco" and mesh_list:
-            from sandshape.goals.fresco import fragment_goal_from_mesh
-
+        entry = family_entry(fam)
+        if entry.from_mesh is not None and mesh_list:
             mesh = mesh_list[index % len(mesh_list)]
-            goal = fragment_goal_from_mesh(mesh, config, rng=rng, seed=child)
+            goal = entry.mesh_function()(mesh, config, rng=rng, seed=child)
         else:
             goal = generate_goal(fam, rng, config, split, seed=child)
         goals.append(goal)
