@@ -95,3 +95,38 @@ def test_goal_modules_have_no_import_circles():
     for module in graph:
         visit(module, [])
     assert "__getattr__" not in (ROOT / "goals" / "__init__.py").read_text()
+
+
+def test_no_module_imports_itself_back_at_import_time():
+    """No import circle among the package's modules at import time (top-level imports; an
+    import inside a function or under TYPE_CHECKING does not run then)."""
+    modules = {_module_name(path): path for path in ROOT.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        found = set()
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                found.add(node.module)
+                found.update(f"{node.module}.{alias.name}" for alias in node.names)
+            elif isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+        # a module and its own packages (``from sandshape.env import rewards`` in env/core.py,
+        # env/__init__.py importing env.core) are how packages work, not circles
+        graph[name] = {
+            m
+            for m in found
+            if m in modules
+            and not (m == name or name.startswith(m + ".") or m.startswith(name + "."))
+        }
+
+    def visit(node, stack, done):
+        if node in stack:
+            raise AssertionError(" -> ".join([*stack[stack.index(node) :], node]))
+        if node in done:
+            return
+        done.add(node)
+        for child in graph[node]:
+            visit(child, [*stack, node], done)
+
+    for module in graph:
+        visit(module, [], set())
