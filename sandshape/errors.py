@@ -1,4 +1,5 @@
-"""Errors meant for users: the CLI prints them as one line and exits non-zero."""
+"""Every error meant for users, in one module under one base class: the CLI prints a
+:class:`SandshapeError` as one ``error:`` line and exits non-zero."""
 
 
 class SandshapeError(Exception):
@@ -24,3 +25,20 @@ class Terminated(KeyboardInterrupt):
 def raise_terminated(signum, frame) -> None:
     """A SIGTERM handler: raise :class:`Terminated` in the main thread."""
     raise Terminated
+
+
+class PolicyFileError(SandshapeError, ValueError):
+    """A policy file is missing, corrupt, truncated, foreign or does not match its header."""
+
+
+class UnreachableError(SandshapeError, ValueError):
+    """A tool position the UR5e cannot reach with the tool vertical (or a trajectory through
+    one)."""
+
+
+class TrajectoryFileError(SandshapeError, ValueError):
+    """A trajectory CSV or its JSON is missing, malformed, or breaks the robot's limits."""
+
+
+class PerceptionInputError(SandshapeError, ValueError):
+    """A depth image or calibration file is missing, malformed or inconsistent."""

@@ -88,6 +88,7 @@ def test_output_under_a_regular_file_in_every_writing_command(tmp_path, goal_npy
         _fails_in_one_line(result, "is a regular file")
 
 
+@pytest.mark.slow
 def test_full_disk_in_every_writing_command(tmp_path, goal_npy, goal_set_file, monkeypatch):
     def full(_fd):
         raise OSError(errno.ENOSPC, "No space left on device")
@@ -201,16 +202,16 @@ def test_plan_start_is_validated_and_shared_with_simulate(tmp_path, goal_npy, mo
     for start in ("0.1,0.1,-5", "0.5,0.1,0.1", "0.1,0.1,0.03"):
         result = runner.invoke(app, ["plan", str(goal_npy), "--start", start])
         _fails_in_one_line(result, "outside the workspace")
-    from sandshape.evaluate import harness
+    from sandshape.episodes import run
 
     seen = []
-    real_rollout = harness.rollout
+    real_rollout = run.rollout
 
     def spy(strategy, batch):
         seen.append(batch.ee_start.copy())
         return real_rollout(strategy, batch)
 
-    monkeypatch.setattr(harness, "rollout", spy)
+    monkeypatch.setattr(run, "rollout", spy)
     out = tmp_path / "p.json"
     result = runner.invoke(
         app, ["plan", str(goal_npy), "--start", "0.1,0.12,0.08", "--simulate", "--out", str(out)]
@@ -241,6 +242,7 @@ def test_goals_check_exit_codes(tmp_path, goal_npy):
     assert runner.invoke(app, ["goals", "check", str(steep)]).exit_code == 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay_s", [8.0, 3.0, 1.5])
 def test_ctrl_c_with_two_workers_is_quick_clean_and_writes_nothing(tmp_path, delay_s, cpu_hog):
     """SIGINT to the process group (what a terminal's Ctrl-C does) mid-evaluation, or while the
@@ -293,6 +295,7 @@ def test_tiny_cell_size_error_says_what_the_file_asks_for(tmp_path):
     assert "sweep_step" not in result.output
 
 
+@pytest.mark.slow
 def test_missing_folders_are_created_and_said(tmp_path):
     out = tmp_path / "new" / "deeper" / "stroke.png"
     result = runner.invoke(app, ["demo", "--out", str(out)])

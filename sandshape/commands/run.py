@@ -68,7 +68,7 @@ def run(
     from sandshape.commands import check_seed, goal_box_configs
     from sandshape.evaluate import metrics
     from sandshape.evaluate.closed_loop import run_closed_loop
-    from sandshape.evaluate.methods import MethodSpec, make_strategy
+    from sandshape.episodes.methods import MethodSpec, make_strategy
     from sandshape.goals import load_goal
     from sandshape.goals.goal import GoalSet
 

@@ -8,7 +8,13 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import EXIT_INTERRUPTED, EXIT_TERMINATED, user_errors
+from sandshape.commands import (
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    height_source_option,
+    robot_option,
+    user_errors,
+)
 
 
 @user_errors
@@ -38,7 +44,8 @@ def train(
     demonstrator: str = typer.Option(
         None,
         "--demonstrator",
-        help="Planner that demonstrates: bcpp, or mpc with options, e.g. mpc:preset=fast.",
+        help="Planner that demonstrates, as a method spec (default bcpp:tool_depth=lowest), e.g. "
+        "mpc:preset=fast.",
     ),
     demo_noise: float = typer.Option(
         None, "--demo-noise", help="Std of the noise on half the demonstrations' actions."
@@ -54,6 +61,8 @@ def train(
     trust: bool = typer.Option(
         False, "--trust", help="Allow --import-sb3: an SB3 .zip unpickles (runs) code on load."
     ),
+    height_source: str = height_source_option(" in training", default=None),
+    robot: str = robot_option(" in training", default=None),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Train a policy; validation on held-out training goals, checkpoints, Ctrl-C saves."""
@@ -104,6 +113,8 @@ def train(
             demo_noise=demo_noise,
             bc_steps=bc_steps,
             eval_every=eval_every,
+            height_source=height_source,
+            robot=robot,
         )
         trainer = Trainer(config, out, command=command, progress=progress, max_minutes=minutes)
     result = trainer.run()
@@ -113,20 +124,21 @@ def train(
         raise typer.Exit(code=EXIT_TERMINATED if result.terminated else EXIT_INTERRUPTED)
 
 
+_FORMATS = {"height_diff_mm": ".2f", "changed_pct": ".1f", "execution_steps": ".1f"}
+"""How many digits each metric shows in the validation table."""
+
+
 def _print_result(console, result) -> None:
     from rich.markup import escape
     from rich.table import Table
 
+    from sandshape.episodes.metrics import METRICS, PAPER_METRICS
+
     table = Table(title="validation (held-out training goals)")
-    for column in (
-        "steps",
-        "updates",
-        "wall [min]",
-        "Height Diff [mm]",
-        "Changed [%]",
-        "Execution [steps]",
-    ):
-        table.add_column(escape(column), justify="right")  # "[mm]" is not markup
+    headings = [METRICS[name].heading for name in PAPER_METRICS]
+    for column in ("steps", "updates", "wall [min]", *headings):
+        # escaped: rich would read the units "[mm]" as markup tags and drop them
+        table.add_column(escape(column), justify="right")
     rows = [("B-CPP", "", "", result.reference)] if result.reference else []
     rows += [
         (str(h["steps"]), str(h["updates"]), f"{h['wall_time_s'] / 60:.1f}", h)
@@ -137,9 +149,7 @@ def _print_result(console, result) -> None:
             steps,
             updates,
             wall,
-            f"{m['height_diff_mm']:.2f}",
-            f"{m['changed_pct']:.1f}",
-            f"{m['execution_steps']:.1f}",
+            *(f"{m[name]:{_FORMATS[name]}}" for name in PAPER_METRICS),
         )
     console.print(table)
     state = "interrupted, saved" if result.interrupted else "done"

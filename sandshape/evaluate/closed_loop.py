@@ -23,7 +23,7 @@ from sandshape.evaluate import metrics
 from sandshape.goals.goal import goal_mask
 from sandshape.perception.occluders import Occluders
 from sandshape.perception.reconstruct import Reconstructor
-from sandshape.planners.base import EpisodeBatch, Strategy
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.robot.kinematics import UR5eKinematics
 from sandshape.robot.trajectory import plan_trajectory
 from sandshape.sim import SandSim

@@ -10,16 +10,13 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.atomic import atomic_write, real_path, write_text_atomic
-from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
+from sandshape.episodes.metrics import METRICS, PAPER_METRICS
+from sandshape.evaluate.harness import Evaluation
 from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
 
-METRIC_LABELS = {
-    "height_diff_mm": "Height Diff [mm]",
-    "changed_pct": "Changed [%]",
-    "execution_steps": "Execution [steps]",
-}
-
-TRACKING_LABEL = "Tracking error [mm]"
+METRIC_NAMES = PAPER_METRICS
+METRIC_LABELS = {name: METRICS[name].heading for name in PAPER_METRICS}
+TRACKING_LABEL = METRICS["tracking_error_mm"].heading
 
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
@@ -170,7 +167,14 @@ def to_json(evaluation: Evaluation) -> dict:
 def _environment(evaluation: Evaluation) -> dict:
     """What the methods observed and what moved the tool."""
     env = evaluation.env_config
-    return {} if env is None else {"height_source": env.height_source, "robot": env.robot}
+    if env is None:
+        return {}
+    found = {"height_source": env.height_source, "robot": env.robot}
+    # the settings given as options (--obs name:key=value); defaults are not repeated
+    for name in ("height_source_options", "robot_options"):
+        if getattr(env, name):
+            found[name] = dict(getattr(env, name))
+    return found
 
 
 def write_json(evaluation: Evaluation, path: Path) -> Path:

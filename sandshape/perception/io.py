@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sandshape.errors import ConfigError, SandshapeError
+from sandshape.errors import ConfigError, PerceptionInputError
 from sandshape.perception.camera import Intrinsics, Pose
 
 #: Metres per unit of a 16-bit depth PNG.
@@ -50,10 +50,6 @@ MAX_METRES = 20.0
 
 #: Most pixels of a depth image (4096 x 4096; depth cameras give at most a few megapixels).
 MAX_DEPTH_PIXELS = 4096 * 4096
-
-
-class PerceptionInputError(SandshapeError, ValueError):
-    """A depth image or calibration file is missing, malformed or inconsistent."""
 
 
 def _exists(path: Path) -> Path:

@@ -28,10 +28,12 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from sandshape.atomic import write_text_atomic
 from sandshape.env import SandShapingVecEnv
 from sandshape.env.sand_env import load_default_goals
+from sandshape.episodes.metrics import PAPER_METRICS
 from sandshape.errors import ConfigError, Terminated, raise_terminated
 from sandshape.goals import GoalSet
-from sandshape.planners.bcpp import BcppConfig, BcppStrategy
+from sandshape.planners.bcpp import BcppStrategy
 from sandshape.rl import checkpoint as ckpt
+from sandshape.rl.algos import algorithm, algorithm_of
 from sandshape.rl.buffer import CompactReplayBuffer
 from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
@@ -103,30 +105,20 @@ def peak_rss_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
 
 
-def model_class(algo: str):
-    """The SB3 algorithm class of ``algo``."""
-    if algo == "tqc":
-        from sb3_contrib import TQC
-
-        return TQC
-    from stable_baselines3 import SAC, TD3
-
-    return {"sac": SAC, "td3": TD3}[algo]
-
-
 def build_model(config: TrainConfig, env, tensorboard: Path | None):
     """The SB3 model of ``config`` on ``env`` (a VecEnv), with the compact replay buffer."""
     extra: dict[str, Any] = {"n_critics": config.n_critics}
     algo_kwargs: dict[str, Any] = {}
-    if config.algo == "tqc":
+    algo = algorithm(config.algo)
+    if algo.quantiles:
         extra["n_quantiles"] = config.n_quantiles
         algo_kwargs["top_quantiles_to_drop_per_net"] = config.top_quantiles_to_drop
-    if config.algo in ("tqc", "sac"):
+    if algo.entropy:
         algo_kwargs["ent_coef"] = config.ent_coef
     noise = None
     if config.action_noise > 0:
         noise = NormalActionNoise(np.zeros(3), np.full(3, config.action_noise))
-    model = model_class(config.algo)(
+    model = algo.model_class()(
         "MultiInputPolicy",
         env,
         learning_rate=config.learning_rate,
@@ -201,7 +193,7 @@ def cloning_step(
     obs = {k: torch.as_tensor(v) for k, v in obs_np.items()}
     target = torch.as_tensor(actions_np)
     actor = model.actor
-    if model.__class__.__name__ == "TD3":
+    if not algorithm_of(model).stochastic:
         loss = torch.nn.functional.mse_loss(actor(obs), target)
     else:
         mean, log_std_out, _ = actor.get_action_dist_params(obs)
@@ -368,7 +360,12 @@ class Trainer:
             return
         write_text_atomic(self.out / CONFIG_FILE, json.dumps(cfg.to_dict(), indent=1))
         self.reference = validate(
-            BcppStrategy(), self.val_goals, self.env_config, cfg.eval_episodes, cfg.seed
+            BcppStrategy(),
+            self.val_goals,
+            self.env_config,
+            cfg.eval_episodes,
+            cfg.seed,
+            method="bcpp",
         )
         if cfg.demos:
             self._warm_start()
@@ -385,7 +382,6 @@ class Trainer:
             cfg.demos,
             rng,
             cfg.reward_scale,
-            BcppConfig(tool_depth=cfg.demo_tool_depth),
             noise=cfg.demo_noise,
             demonstrator=cfg.demonstrator,
         )
@@ -514,9 +510,7 @@ class Trainer:
         }
         ckpt.save_checkpoint(self.model, self.out, meta, buffer=buffer)
         last = self.history[-1] if self.history else {}
-        metrics = {
-            k: last[k] for k in ("height_diff_mm", "changed_pct", "execution_steps") if k in last
-        }
+        metrics = {k: last[k] for k in PAPER_METRICS if k in last}
         save_policy(
             self.out / LAST_POLICY,
             self.model.actor,

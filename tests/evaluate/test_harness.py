@@ -26,6 +26,7 @@ def test_same_seed_same_json(small_goals):
     assert _comparable(other) != _comparable(first)
 
 
+@pytest.mark.slow
 def test_batching_and_workers_do_not_change_results(small_goals):
     serial = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, batch_size=6))
     small_batches = evaluate("bcpp,rand", small_goals, EvalConfig(episodes=6, seed=1, batch_size=2))
@@ -112,7 +113,7 @@ class _StopsEarly:
     their whole horizon of five."""
 
     def __new__(cls):
-        from sandshape.planners.base import Strategy
+        from sandshape.episodes.strategy import Strategy
 
         class Down(Strategy):
             config_class = None
@@ -135,8 +136,8 @@ class _StopsEarly:
 
 def test_a_strategy_that_finishes_ends_its_episode_there(small_goals):
     from sandshape.env.config import EnvConfig
-    from sandshape.evaluate.harness import rollout
-    from sandshape.planners.base import EpisodeBatch
+    from sandshape.episodes.run import rollout
+    from sandshape.episodes.strategy import EpisodeBatch
 
     env = EnvConfig()
     goals = np.stack([small_goals.heights[0]] * 2)

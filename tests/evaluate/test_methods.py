@@ -5,6 +5,7 @@ import pytest
 from typer.testing import CliRunner
 
 from sandshape.cli import app
+from sandshape.episodes.methods import METHODS
 from sandshape.errors import ConfigError
 from sandshape.evaluate import (
     EvalConfig,
@@ -15,7 +16,6 @@ from sandshape.evaluate import (
     parse_methods,
     register_method,
 )
-from sandshape.evaluate.methods import METHODS
 from sandshape.planners import BcppStrategy, RandomStrategy
 from sandshape.planners.bcpp import ToolDepth
 
@@ -119,7 +119,7 @@ def test_registered_method_is_lazy_and_evaluated(registered, small_goals):
     np.testing.assert_array_equal(rand["goal_index"], lazy["goal_index"])  # paired episodes
     # its own random stream: a different name draws different actions
     assert not np.array_equal(rand["d_hat_mm"], lazy["d_hat_mm"])
-    registered("nocfg", "sandshape.planners.base:Strategy")
+    registered("nocfg", "sandshape.episodes.strategy:Strategy")
     with pytest.raises(ConfigError, match="no dataclass config_class"):
         make_strategy("nocfg")
     registered("broken", "sandshape.planners.random:NoSuchStrategy")
@@ -129,6 +129,7 @@ def test_registered_method_is_lazy_and_evaluated(registered, small_goals):
         register_method("rand", "sandshape.planners.bcpp:BcppStrategy")
 
 
+@pytest.mark.slow
 def test_options_reach_the_workers(small_goals):
     methods = "bcpp:tool_depth=lowest;rand:steps=12"
     serial = evaluate(methods, small_goals, EvalConfig(episodes=4, seed=2, batch_size=2))

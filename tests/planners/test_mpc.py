@@ -3,11 +3,11 @@ import pytest
 
 from sandshape.env import EnvConfig
 from sandshape.env.episodes import paired_episode, placed_goal
+from sandshape.episodes import metrics
+from sandshape.episodes.run import rollout
+from sandshape.episodes.strategy import EpisodeBatch
 from sandshape.errors import ConfigError
-from sandshape.evaluate import metrics
-from sandshape.evaluate.harness import rollout
 from sandshape.goals import default_goal_set_path, goal_mask, load_goal_set
-from sandshape.planners.base import EpisodeBatch
 from sandshape.planners.mpc import PRESETS, MpcConfig, MpcStrategy
 from sandshape.planners.mpc.model import goal_area_error_mm
 from sandshape.planners.mpc.strategy import seek_goal
@@ -179,6 +179,7 @@ def test_goal_area_error_reads_like_height_diff_without_piles():
     np.testing.assert_allclose(goal_area_error_mm(goals, heights, masks, H0), [4.1])
 
 
+@pytest.mark.slow
 def test_plan_command_runs_mpc_and_plots_the_executed_path(tmp_path):
     import json
 
