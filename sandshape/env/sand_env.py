@@ -155,6 +155,26 @@ class SandShapingEnv(gym.Env):
         return _unbatch(obs), {"goal_index": spec.goal_index, "shift": spec.shift}
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        """Move the tool by one increment, let the sand settle, observe and score.
+
+        Parameters
+        ----------
+        action : numpy.ndarray
+            ``(3,)`` end-effector increment ``(dx, dy, dz)`` in units of ``max_delta`` (4 cm).
+
+        Returns
+        -------
+        observation : dict
+            The observation dict (see the class docstring), float32 in [-1, 1].
+        reward : float
+            Shaping plus movement reward.
+        terminated : bool
+            Always False (there is no terminal state).
+        truncated : bool
+            True at the ``max_steps``-th step.
+        info : dict
+            The reward terms and the step's diagnostics as Python scalars.
+        """
         obs, reward, truncated, info = self.core.step(np.asarray(action)[None])
         return _unbatch(obs), float(reward[0]), False, bool(truncated[0]), split_info(info, 0)
 

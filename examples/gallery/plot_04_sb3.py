@@ -1,0 +1,80 @@
+"""
+Step the Gymnasium environment with an SB3 model
+================================================
+
+``SandShapingVecEnv`` is a Stable-Baselines3 ``VecEnv`` that advances all its boxes in one
+simulator call, and ``sandshape.rl.encoders.policy_kwargs`` gives SB3's stock
+``MultiInputPolicy`` the map encoder. Here a TD3 model learns for a few hundred transitions
+(far too few to shape anything: this shows the wiring, not a result) and then drives the
+single Gymnasium environment, whose ``rgb_array`` frames show the height map, the goal border
+and the tool. The shipped policy, trained for 44 minutes with ``sandshape train``, then runs the
+same episode.
+"""
+
+# %%
+# A TD3 model on eight boxes in one VecEnv.
+import numpy as np
+from stable_baselines3 import TD3
+
+from sandshape.env import SandShapingEnv, SandShapingVecEnv
+from sandshape.rl import EncoderSpec
+from sandshape.rl.encoders import policy_kwargs
+
+vec = SandShapingVecEnv(8)
+vec.seed(0)
+model = TD3(
+    "MultiInputPolicy",
+    vec,
+    learning_starts=160,
+    batch_size=64,
+    buffer_size=2000,
+    train_freq=1,
+    gradient_steps=1,
+    policy_kwargs=policy_kwargs(EncoderSpec(), "td3", (64, 64)),
+    seed=0,
+    device="cpu",
+)
+model.learn(total_timesteps=320)
+print(f"learned {model.num_timesteps} transitions, {model._n_updates} gradient updates")
+
+# %%
+# Step the single environment with the model, as any Gymnasium loop would.
+env = SandShapingEnv(split="test", render_mode="rgb_array")
+obs, info = env.reset(seed=3)
+frames = [env.render()]
+total = 0.0
+for _ in range(env.config.max_steps):
+    action, _ = model.predict(obs, deterministic=True)
+    obs, reward, terminated, truncated, info = env.step(action)
+    total += reward
+    if terminated or truncated:
+        break
+frames.append(env.render())
+print(f"return {total:.3f}, final d_hat {info['d_hat_mm']:.2f} mm")
+
+# %%
+# The shipped policy on the same episode (its actor is rebuilt from a safetensors file; nothing
+# is unpickled).
+from sandshape.rl.policy_file import actor_actions, load_policy  # noqa: E402
+from sandshape.rl.strategy import DEFAULT_POLICY  # noqa: E402
+
+policy = load_policy(DEFAULT_POLICY)
+obs, info = env.reset(seed=3)
+for _ in range(env.config.max_steps):
+    batched = {key: value[None] for key, value in obs.items()}
+    action = actor_actions(policy.actor, policy.spec.algo, batched)[0]
+    obs, reward, terminated, truncated, info = env.step(action)
+    if terminated or truncated:
+        break
+frames.append(env.render())
+print(f"shipped {policy.spec.algo.upper()} policy: final d_hat {info['d_hat_mm']:.2f} mm")
+
+from sandshape.viz import new_figure  # noqa: E402
+
+episode = new_figure((10, 3.6))
+titles = ["start", "after the 320-step TD3 model", "after the shipped policy"]
+for ax, frame, title in zip(episode.subplots(1, 3), frames, titles, strict=True):
+    ax.imshow(np.asarray(frame))  # row 0 is already at the bottom
+    ax.set_title(title, fontsize=9)
+    ax.set_axis_off()
+episode.tight_layout()
