@@ -59,6 +59,29 @@ myst_heading_anchors = 3
 # The API pages are generated from the package on every build (autosummary, recursive), so a
 # module that is added, moved or removed needs no edit here.
 autosummary_generate = True
+
+
+def _shadowed_modules(package: types.ModuleType) -> list[str]:
+    """Submodules that their package's ``__init__`` hides behind a same-named attribute (e.g.
+    ``sandshape.sim.relax``, the module, behind the function ``relax``). Autosummary resolves
+    such a name to the attribute and finds no members; the module template then lets autodoc
+    list them, so they are in the reference too."""
+    import importlib
+    import pkgutil
+
+    shadowed: list[str] = []
+    for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+        parent_name, _, leaf = info.name.rpartition(".")
+        if leaf.startswith("_"):
+            continue
+        parent = importlib.import_module(parent_name)
+        attribute = getattr(parent, leaf, None)
+        if attribute is not None and not isinstance(attribute, types.ModuleType):
+            shadowed.append(info.name)
+    return shadowed
+
+
+autosummary_context = {"shadowed_modules": _shadowed_modules(sandshape)}
 autosummary_imported_members = False
 autodoc_default_options = {"show-inheritance": True}  # members: listed by the templates
 autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types and the units

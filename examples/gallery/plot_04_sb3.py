@@ -6,14 +6,12 @@ Step the Gymnasium environment with an SB3 model
 simulator call, and ``sandshape.rl.encoders.policy_kwargs`` gives SB3's stock
 ``MultiInputPolicy`` the map encoder. Here a TD3 model learns for a few hundred transitions
 (far too few to shape anything: this shows the wiring, not a result) and then drives the
-single Gymnasium environment, whose ``rgb_array`` frames show the height map, the goal border
-and the tool. The shipped policy, trained for 44 minutes with ``sandshape train``, then runs the
-same episode.
+single Gymnasium environment (``rgb_array`` rendering on). The shipped policy, trained for 44
+minutes with ``sandshape train``, then runs the same episode.
 """
 
 # %%
 # A TD3 model on eight boxes in one VecEnv.
-import numpy as np
 from stable_baselines3 import TD3
 
 from sandshape.env import SandShapingEnv, SandShapingVecEnv
@@ -41,7 +39,7 @@ print(f"learned {model.num_timesteps} transitions, {model._n_updates} gradient u
 # Step the single environment with the model, as any Gymnasium loop would.
 env = SandShapingEnv(split="test", render_mode="rgb_array")
 obs, info = env.reset(seed=3)
-frames = [env.render()]
+goal = env.core.goal[0].copy()  # the placed goal [m]
 total = 0.0
 for _ in range(env.config.max_steps):
     action, _ = model.predict(obs, deterministic=True)
@@ -49,8 +47,10 @@ for _ in range(env.config.max_steps):
     total += reward
     if terminated or truncated:
         break
-frames.append(env.render())
-print(f"return {total:.3f}, final d_hat {info['d_hat_mm']:.2f} mm")
+after_model = env.core.sim.heights[0].copy()
+frame = env.render()  # (H * 8, W * 8, 3) uint8: what a video recorder gets
+print(f"return {total:.3f}; d_hat (mean error over the whole box) {info['d_hat_mm']:.2f} mm")
+print(f"rendered frame {frame.shape} {frame.dtype}")
 
 # %%
 # The shipped policy on the same episode (its actor is rebuilt from a safetensors file; nothing
@@ -66,15 +66,18 @@ for _ in range(env.config.max_steps):
     obs, reward, terminated, truncated, info = env.step(action)
     if terminated or truncated:
         break
-frames.append(env.render())
-print(f"shipped {policy.spec.algo.upper()} policy: final d_hat {info['d_hat_mm']:.2f} mm")
+after_policy = env.core.sim.heights[0].copy()
+print(f"shipped {policy.spec.algo.upper()} policy: d_hat {info['d_hat_mm']:.2f} mm")
 
-from sandshape.viz import new_figure  # noqa: E402
+# %%
+# The goal and the sand after each (heights [mm], one colour scale).
+from sandshape.viz import new_figure, plot_height_map  # noqa: E402
 
-episode = new_figure((10, 3.6))
-titles = ["start", "after the 320-step TD3 model", "after the shipped policy"]
-for ax, frame, title in zip(episode.subplots(1, 3), frames, titles, strict=True):
-    ax.imshow(np.asarray(frame))  # row 0 is already at the bottom
-    ax.set_title(title, fontsize=9)
-    ax.set_axis_off()
+episode = new_figure((13, 3.8))
+maps = [goal, after_model, after_policy]
+titles = ["goal", "after the 320-step TD3 model", "after the shipped policy"]
+lo = min(m.min() for m in maps) * 1000
+hi = max(m.max() for m in maps) * 1000
+for ax, heights, title in zip(episode.subplots(1, 3), maps, titles, strict=True):
+    plot_height_map(heights, ax, env.config.sand, title=title, vmin=lo, vmax=hi)
 episode.tight_layout()

@@ -53,8 +53,10 @@ from sandshape.viz import new_figure, plot_height_map  # noqa: E402
 
 views = new_figure((15, 4))
 depth_ax, rebuilt_ax, error_ax = views.subplots(1, 3)
-image = depth_ax.imshow(noisy[0], cmap="viridis")
-depth_ax.set_title("noisy depth image [m]")
+rows, cols = np.nonzero(np.isfinite(noisy[0]))  # crop the image to the pixels that see the box
+crop = noisy[0, rows.min() : rows.max() + 1, cols.min() : cols.max() + 1]
+image = depth_ax.imshow(crop, cmap="viridis")
+depth_ax.set_title("noisy depth image [m], cropped")
 depth_ax.set_axis_off()
 views.colorbar(image, ax=depth_ax, shrink=0.7)
 lo, hi = heights.min() * 1000, sand.h0 * 1000 + 2
