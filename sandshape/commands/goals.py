@@ -16,6 +16,10 @@ from sandshape.commands import check_seed, goal_box_configs, report_created, use
 #: (1 is "cannot be read or used", 2 Typer's usage error).
 EXIT_BREAKS_RULES = 3
 
+#: Exit code of ``goals check --against`` when the rules hold but some goals equal a goal of
+#: the reference set (under an episode shift); breaking the rules (3) takes precedence.
+EXIT_OVERLAPS = 4
+
 #: Largest --count: 4 families x 100,000 goals of 32 x 32 cells is 3.3 GB of heights.
 MAX_GOALS_PER_FAMILY = 100_000
 
@@ -51,6 +55,12 @@ def generate(
     ),
     out: Path = typer.Option(None, "--out", help="Output .npz (default: goals_<type>_<split>...)."),
     preview: Path = typer.Option(None, "--preview", help="Also write a PNG gallery here."),
+    disjoint_from: Path = typer.Option(
+        None,
+        "--disjoint-from",
+        help="Goal file (a training set) whose goals, also moved by up to two episode shifts, "
+        "are skipped: goal i is then the i-th candidate that matches none of them.",
+    ),
 ) -> None:
     """Generate a goal set and write it as a byte-reproducible .npz."""
     from sandshape.atomic import Output, created_folders, prepare_outputs
@@ -68,14 +78,25 @@ def generate(
     if out.suffix.lower() != ".npz":
         raise ConfigError(f"--out must end in .npz, got {out}")
     inputs = {f"--mesh {m}": m for m in mesh or []}
+    if disjoint_from is not None:
+        if mesh:
+            raise ConfigError("--disjoint-from works on the procedural families; drop --mesh")
+        inputs["--disjoint-from"] = disjoint_from
     paths = prepare_outputs(
         [Output("--out", out), Output("--preview", preview, kind="figure")], inputs
     )
     new_folders = created_folders([paths["--out"], paths.get("--preview")])
     start = time.perf_counter()
-    goals = generate_goal_set(
-        goal_type.value, count, seed, split.value, meshes=mesh or None, progress=True
-    )
+    if disjoint_from is not None:
+        from sandshape.goals import load_goal_set
+        from sandshape.goals.overlap import generate_disjoint_goal_set
+
+        exclude = load_goal_set(disjoint_from)
+        goals = generate_disjoint_goal_set(goal_type.value, count, seed, split.value, exclude)
+    else:
+        goals = generate_goal_set(
+            goal_type.value, count, seed, split.value, meshes=mesh or None, progress=True
+        )
     elapsed = time.perf_counter() - start
     written = goals.save(paths["--out"])
     typer.echo(
@@ -144,12 +165,22 @@ def show(
 
 @app.command("check")
 @user_errors
-def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.csv).")) -> None:
+def check(
+    file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.csv)."),
+    against: Path = typer.Option(
+        None,
+        "--against",
+        help="Reference goal file (e.g. goals/train.npz): count, per family, the goals of FILE "
+        "equal to one of its goals, also when moved by up to two episode shifts.",
+    ),
+) -> None:
     """Validate a goal file: say what is wrong, or how far each goal is from viable.
 
-    Exit code 0 when every goal passes the goal rules, 1 when the file cannot be read or used
-    (missing, corrupt, wrong units, ...), 2 for a usage error (unknown flag), 3 when it loads
-    but some goals break the rules (not viable, too large or deep, one stroke, ...).
+    Exit code 0 when every goal passes the goal rules (and, with --against, none equals a
+    reference goal), 1 when a file cannot be read or used (missing, corrupt, wrong units,
+    ...), 2 for a usage error (unknown flag), 3 when it loads but some goals break the rules
+    (not viable, too large or deep, one stroke, ...), 4 when the rules hold but some goals
+    equal a reference goal.
     """
     from sandshape.goals import goal_rule_violations, load_goal_set, viability_report
 
@@ -172,6 +203,7 @@ def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.cs
             typer.echo(viability_report(heights, config).summary())
     if failing > 20:
         typer.echo(f"... and {failing - 20} more")
+    overlapping = _report_overlaps(goals, against) if against is not None else 0
     if failing:
         typer.echo(f"{failing} of {len(goals)} goal(s) break the goal rules", err=True)
         raise typer.Exit(code=EXIT_BREAKS_RULES)
@@ -181,3 +213,28 @@ def check(file: Path = typer.Argument(..., help="Goal file (.npz, .npy, .txt/.cs
         f"{np.min(depths):.1f}-{np.max(depths):.1f} mm, area {np.min(areas):.0f}-"
         f"{np.max(areas):.0f} cm²)"
     )
+    if overlapping:
+        raise typer.Exit(code=EXIT_OVERLAPS)
+
+
+def _report_overlaps(goals, against: Path) -> int:
+    """Print the overlaps with ``against`` per family; the number of overlapping goals."""
+    from sandshape.goals import load_goal_set
+    from sandshape.goals.overlap import EPISODE_REACH, find_overlaps, overlaps_per_family
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reference = load_goal_set(against)
+    found = find_overlaps(goals, reference)
+    typer.echo(f"against {against} ({len(reference)} goals, shifts up to ±{EPISODE_REACH} cells):")
+    for family, (hits, total) in overlaps_per_family(goals, found).items():
+        typer.echo(f"  {family}: {hits} of {total} equal a reference goal")
+    for overlap in found[:10]:
+        typer.echo(
+            f"  goal {overlap.index} = reference goal {overlap.match} moved by {overlap.shift}"
+        )
+    if len(found) > 10:
+        typer.echo(f"  ... and {len(found) - 10} more")
+    if found:
+        typer.echo(f"{len(found)} of {len(goals)} goal(s) equal a reference goal", err=True)
+    return len(found)

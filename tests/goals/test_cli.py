@@ -66,3 +66,24 @@ def test_bad_input_is_one_line_and_non_zero(tmp_path):
 def test_registered_in_the_main_cli():
     result = runner.invoke(main_app, ["goals", "--help"])
     assert result.exit_code == 0 and "generate" in result.output and "check" in result.output
+
+
+def test_check_against_reports_overlaps_per_family(tmp_path):
+    """A set against itself overlaps everywhere (exit 4); a set generated --disjoint-from it
+    overlaps nowhere (exit 0), and regenerates to the same bytes."""
+    ref = tmp_path / "ref.npz"
+    base = ["generate", "--type", "rectangle", "--count", "20", "--split", "train"]
+    assert runner.invoke(app, [*base, "--seed", "3", "--out", str(ref)]).exit_code == 0
+    same = runner.invoke(app, ["check", str(ref), "--against", str(ref)])
+    assert same.exit_code == 4 and "rectangle: 20 of 20 equal a reference goal" in same.output
+    apart = [*base, "--seed", "4", "--disjoint-from", str(ref)]
+    for name in ("a.npz", "b.npz"):
+        assert runner.invoke(app, [*apart, "--out", str(tmp_path / name)]).exit_code == 0
+    assert filecmp.cmp(tmp_path / "a.npz", tmp_path / "b.npz", shallow=False)
+    plain = tmp_path / "plain.npz"
+    assert runner.invoke(app, [*base, "--seed", "4", "--out", str(plain)]).exit_code == 0
+    clash = runner.invoke(app, ["check", str(plain), "--against", str(ref)])
+    assert clash.exit_code == 4  # 20 rectangles on 1 cm cells repeat some of another 20
+    checked = runner.invoke(app, ["check", str(tmp_path / "a.npz"), "--against", str(ref)])
+    assert checked.exit_code == 0, checked.output
+    assert "rectangle: 0 of 20 equal a reference goal" in checked.output

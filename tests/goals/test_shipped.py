@@ -13,6 +13,12 @@ from sandshape.goals import (
     load_goal_set,
     save_goal_set,
 )
+from sandshape.goals.overlap import (
+    EPISODE_REACH,
+    find_overlaps,
+    generate_disjoint_goal_set,
+    overlaps_per_family,
+)
 from sandshape.goals.quantise import HEIGHT_QUANTUM, quantise_heights
 from sandshape.sim import SandConfig
 
@@ -44,7 +50,11 @@ def test_test_set_is_the_benchmark(test_set):
 def test_every_shipped_goal_regenerates_bit_for_bit(split, count, seed, tmp_path):
     """All goals of both sets, by the goals/README.md commands, equal the shipped bytes."""
     shipped = load_goal_set(default_goal_set_path(split))
-    fresh = generate_goal_set("all", count, seed, split)
+    if split == "test":  # the test set skips the candidates that a training goal repeats
+        train = load_goal_set(default_goal_set_path("train"))
+        fresh = generate_disjoint_goal_set("all", count, seed, split, train)
+    else:
+        fresh = generate_goal_set("all", count, seed, split)
     np.testing.assert_array_equal(shipped.heights, fresh.heights)
     np.testing.assert_array_equal(shipped.seeds, fresh.seeds)
     np.testing.assert_array_equal(shipped.families, fresh.families)
@@ -75,6 +85,22 @@ def test_train_set_is_larger_and_disjoint(train_set, test_set):
     l_index = np.flatnonzero(train_set.families == "l")
     l_train = [train_set.params[i]["thickness_mm"] for i in l_index]
     assert max(l_train) <= 40
+
+
+def test_no_test_goal_repeats_a_training_goal(train_set, test_set):
+    """No test goal equals a training goal, also moved by up to two episode shifts, in any
+    family (a training and a test episode could otherwise show the same height map)."""
+    found = find_overlaps(test_set, train_set, EPISODE_REACH)
+    assert overlaps_per_family(test_set, found) == {f: (0, 100) for f in GENERATED_FAMILIES}
+    # the check does find a training goal placed as an episode would place it
+    polygons = np.flatnonzero(train_set.families == "polygon")[:3]
+    probe = train_set.subset(polygons)
+    moved = np.full_like(probe.heights, probe.h0)
+    moved[:, 2:, 1:] = probe.heights[:, :-2, :-1]
+    probe = type(probe)(moved, probe.families, probe.seeds, probe.params, probe.cell_size, probe.h0)
+    found = [(o.index, o.match, o.shift) for o in find_overlaps(probe, train_set)]
+    assert found == [(i, int(j), (2, 1)) for i, j in enumerate(polygons)]
+    assert find_overlaps(probe, train_set, max_shift=1) == []
 
 
 def test_shipped_files_are_small():
