@@ -257,6 +257,9 @@ def episode_metrics(batch: EpisodeBatch, result: Rollout) -> dict[str, np.ndarra
             result.final, batch.goal_masks, result.start, metrics.COARSE_CHANGED_TOL
         ),
         "execution_steps": metrics.execution_steps(result.in_sand, result.horizon),
+        # the paper's count, which stops at the first exit, and the returns after an exit
+        "first_exit_steps": metrics.steps_to_first_exit(result.in_sand, result.horizon),
+        "reentries": metrics.sand_reentries(result.in_sand, result.horizon),
         "steps": result.horizon,
         "d_hat_mm": shaping_distance(batch.goals, result.final, h0),
         "tracking_error_mm": result.tracking_error * 1000.0,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
 from sandshape.goals import GOAL_MASK_TOL
 
 CHANGED_TOL = GOAL_MASK_TOL
@@ -15,9 +16,6 @@ would count as part of a goal area.
 
 COARSE_CHANGED_TOL = 1e-3
 """A stricter 1 mm tolerance, reported beside Changed for comparison [m]."""
-
-SAND_EXIT_STEPS = 3
-"""Consecutive steps out of the sand that end the execution."""
 
 
 def height_diff_mm(goal: np.ndarray, final: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -40,14 +38,30 @@ def changed_percent(
     return changed.sum(axis=(1, 2)) / np.maximum(mask.sum(axis=(1, 2)), 1) * 100.0
 
 
-def execution_steps(
-    in_sand: np.ndarray, lengths: np.ndarray | None = None, exit_steps: int = SAND_EXIT_STEPS
-) -> np.ndarray:
-    """Execution: steps until the tool has left the sand for ``exit_steps`` consecutive steps.
+def _out_run_lengths(in_sand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(entered, run_length)``, both ``(B, T)``: whether the tool has been in the sand by
+    each step, and the out-of-sand run that ends at each step (0 in the sand)."""
+    steps = np.arange(1, in_sand.shape[1] + 1)[None]
+    entered = np.cumsum(in_sand, axis=1) > 0
+    run_start = np.maximum.accumulate(np.where(in_sand, steps, 0), axis=1)
+    return entered, np.where(in_sand, 0, steps - run_start)
 
-    Counted to the last step in the sand before that exit (1-based); the first time in the sand
-    starts the count, so an approach from above does not end it. An episode that never leaves
-    counts to its last step in the sand; one never in the sand counts 0.
+
+def _within(in_sand: np.ndarray, lengths: np.ndarray | None) -> np.ndarray:
+    in_sand = np.asarray(in_sand, dtype=bool)
+    if lengths is None:
+        return in_sand
+    return in_sand & (np.arange(in_sand.shape[1])[None] < np.asarray(lengths)[:, None])
+
+
+def execution_steps(in_sand: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
+    """Execution: steps up to the last one in the sand (1-based), re-entries included.
+
+    Every metric of an episode is taken at its end, and after its last step in the sand a
+    tool changes nothing, so Height Diff, Changed and Execution describe the same moment: a
+    method that leaves the sand and comes back pays for the steps it works after coming back
+    (see :func:`sand_reentries`; the paper's count stops at the first exit, which
+    :func:`steps_to_first_exit` gives). An episode never in the sand counts 0.
 
     Parameters
     ----------
@@ -55,25 +69,44 @@ def execution_steps(
         ``(B, T)`` bool, whether the tool was in the sand after each step.
     lengths : numpy.ndarray, optional
         ``(B,)`` episode lengths; steps past them are ignored.
-    exit_steps : int
-        Consecutive out-of-sand steps that count as leaving.
 
     Returns
     -------
     numpy.ndarray
         ``(B,)`` int steps.
     """
-    in_sand = np.asarray(in_sand, dtype=bool)
+    in_sand = _within(in_sand, lengths)
+    steps = np.arange(1, in_sand.shape[1] + 1)[None]
+    return np.where(in_sand, steps, 0).max(axis=1, initial=0).astype(np.int64)
+
+
+def steps_to_first_exit(
+    in_sand: np.ndarray, lengths: np.ndarray | None = None, exit_steps: int = SAND_EXIT_STEPS
+) -> np.ndarray:
+    """The paper's count: steps up to the last one in the sand before the tool has first left
+    it for ``exit_steps`` consecutive steps (1-based), ``(B,)`` int.
+
+    The first time in the sand starts the count, so an approach from above does not end it.
+    Equals :func:`execution_steps` for an episode without re-entries.
+    """
+    in_sand = _within(in_sand, lengths)
     horizon = in_sand.shape[1]
-    if lengths is not None:
-        in_sand = in_sand & (np.arange(horizon)[None] < np.asarray(lengths)[:, None])
     steps = np.arange(1, horizon + 1)[None]
-    entered = np.cumsum(in_sand, axis=1) > 0
-    # out-of-sand run length ending at each step, reset by every step in the sand
-    run_start = np.maximum.accumulate(np.where(in_sand, steps, 0), axis=1)
-    run_length = np.where(in_sand, 0, steps - run_start)
-    exited = entered & (run_length >= exit_steps)
+    entered, run_length = _out_run_lengths(in_sand)
+    exited = has_exited(entered, run_length, exit_steps)
     first_exit = np.where(exited.any(axis=1), exited.argmax(axis=1), horizon)
     before_exit = in_sand & (np.arange(horizon)[None] < first_exit[:, None])
-    last_in = np.where(before_exit, steps, 0).max(axis=1)
-    return last_in.astype(np.int64)
+    return np.where(before_exit, steps, 0).max(axis=1, initial=0).astype(np.int64)
+
+
+def sand_reentries(
+    in_sand: np.ndarray, lengths: np.ndarray | None = None, exit_steps: int = SAND_EXIT_STEPS
+) -> np.ndarray:
+    """How often the tool came back into the sand after having left it (been out for
+    ``exit_steps`` consecutive steps after having been in), ``(B,)`` int."""
+    in_sand = _within(in_sand, lengths)
+    entered, run_length = _out_run_lengths(in_sand)
+    # the out-of-sand run just before each step; a step in the sand after a long one re-enters
+    before = np.pad(run_length[:, :-1], ((0, 0), (1, 0)))
+    was_in = np.pad(entered[:, :-1], ((0, 0), (1, 0)))
+    return (in_sand & has_exited(was_in, before, exit_steps)).sum(axis=1).astype(np.int64)

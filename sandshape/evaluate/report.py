@@ -47,6 +47,9 @@ def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> 
             row["tracking_error_mm"] = asdict(
                 Summary.of(mine if episodes is None else mine[episodes])
             )
+        if "reentries" in values:  # returns into the sand after an exit, counted in Execution
+            mine = values["reentries"] if episodes is None else values["reentries"][episodes]
+            row["reentries"] = {"total": int(mine.sum()), "episodes": int((mine > 0).sum())}
         rows.append(row)
     return rows
 
@@ -125,6 +128,17 @@ def print_report(evaluation: Evaluation, console=None) -> None:
         console.print(render_table(evaluation, f"{family} ({subset.size} episodes)", subset))
     if len(evaluation.methods) > 1:
         console.print(render_tests_table(evaluation))
+    console.print(
+        "Execution counts to the last step in the sand; re-entries (returns after three steps "
+        "out): "
+        + ", ".join(
+            f"{row['method'].upper()} {row['reentries']['total']} in "
+            f"{row['reentries']['episodes']} episodes"
+            for row in summary_rows(evaluation)
+            if "reentries" in row
+        ),
+        markup=False,
+    )
     console.print(
         f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
         "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "

@@ -1,7 +1,13 @@
 import numpy as np
 import pytest
 
-from sandshape.evaluate.metrics import changed_percent, execution_steps, height_diff_mm
+from sandshape.evaluate.metrics import (
+    changed_percent,
+    execution_steps,
+    height_diff_mm,
+    sand_reentries,
+    steps_to_first_exit,
+)
 
 H0 = 0.06
 
@@ -31,20 +37,25 @@ def test_changed_share_of_goal_cells():
 
 
 @pytest.mark.parametrize(
-    ("trace", "expected"),
+    ("trace", "execution", "first_exit", "reentries"),
     [
-        ("..xxxx...x", 6),  # approach from above does not end it; leaves for 3 after step 6
-        ("xx.xx..xxx", 10),  # never out for three steps: counts to the last step in the sand
-        ("xxx.......", 3),
-        ("..........", 0),  # never in the sand
-        ("xx..x", 5),  # episode ends before three steps out
+        ("..xxxx...x", 10, 6, 1),  # approach from above does not end it; back after 3 out
+        ("xx.xx..xxx", 10, 10, 0),  # never out for three steps
+        ("xxx.......", 3, 3, 0),
+        ("..........", 0, 0, 0),  # never in the sand
+        ("xx..x", 5, 5, 0),  # back after two steps out: no exit
+        ("x...x....xx", 11, 1, 2),
     ],
 )
-def test_execution_steps_hand_computed(trace, expected):
+def test_execution_steps_hand_computed(trace, execution, first_exit, reentries):
     in_sand = np.array([[c == "x" for c in trace]])
-    assert execution_steps(in_sand)[0] == expected
+    assert execution_steps(in_sand)[0] == execution
+    assert steps_to_first_exit(in_sand)[0] == first_exit
+    assert sand_reentries(in_sand)[0] == reentries
 
 
 def test_execution_steps_respects_episode_lengths():
-    in_sand = np.array([[True, True, False, True, True, True]])
+    in_sand = np.array([[True, True, False, False, False, True]])
     assert execution_steps(in_sand, np.array([3]))[0] == 2
+    assert sand_reentries(in_sand, np.array([5]))[0] == 0
+    assert sand_reentries(in_sand)[0] == 1

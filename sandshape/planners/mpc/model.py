@@ -13,11 +13,8 @@ import numpy as np
 
 from sandshape.env import rewards as rw
 from sandshape.env.config import EnvConfig
+from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
 from sandshape.sim import SandSim, SimState
-
-EXIT_STEPS = 3
-"""Consecutive steps out of the sand after which an execution counts as ended (the paper's
-Execution metric); the planner never comes back after that many."""
 
 LIFT = np.array([0.0, 0.0, 1.0])
 """The lift action: straight up at full speed."""
@@ -105,8 +102,9 @@ class RolloutModel:
     ) -> np.ndarray:
         """Cost of every candidate, ``(n, K)``.
 
-        A candidate that stays out of the sand for ``EXIT_STEPS - 1`` steps after having been
-        in has ended its work (the planner's own rule): from then on it lifts straight out.
+        A candidate that stays out of the sand for ``SAND_EXIT_STEPS - 1`` steps after having
+        been in has ended its work (the planner's own rule, one step before a return would
+        count as a re-entry): from then on it lifts straight out.
 
         Parameters
         ----------
@@ -134,7 +132,7 @@ class RolloutModel:
         position = np.repeat(pos, k, axis=0)
         out = np.repeat(out_steps, k)
         inside = np.repeat(entered, k)
-        done = inside & (out >= EXIT_STEPS - 1)
+        done = has_exited(inside, out, SAND_EXIT_STEPS - 1)
         last_in_sand = np.zeros(n * k)
         for t in range(horizon):
             step = np.where(done[:, None], LIFT, flat[:, t])
@@ -144,7 +142,7 @@ class RolloutModel:
             inside |= in_sand
             out = np.where(in_sand, 0, out + 1)
             last_in_sand = np.where(in_sand & ~done, t + 1, last_in_sand)
-            done |= inside & (out >= EXIT_STEPS - 1)
+            done |= has_exited(inside, out, SAND_EXIT_STEPS - 1)
         # what stays if the tool leaves now: one straight lift to the top of the workspace
         position[:, 2] = high[:, 2]
         sim.step(position)

@@ -26,7 +26,8 @@ Each decision
 3. Execute the first action of the best sequence found. If no candidate beats lifting out now
    by more than ``stop_tol_mm``, lift out instead and stop for good (the episode's remaining
    steps hold the tool above the sand). After two steps out of the sand it stops too: a third
-   would end the execution as the paper's metric counts it, and the rollouts know this rule.
+   makes an exit (:mod:`sandshape.env.execution`), after which a return would be a re-entry,
+   and the rollouts know this rule.
 
 All boxes plan together (arrays ``(n, K, horizon, 3)``); each episode's noise comes from its
 own generator, so a box plans the same alone or in any batch.
@@ -41,7 +42,8 @@ from scipy import ndimage
 
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.mpc.config import MpcConfig
-from sandshape.planners.mpc.model import EXIT_STEPS, LIFT, RolloutModel, Workspace
+from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
+from sandshape.planners.mpc.model import LIFT, RolloutModel, Workspace
 from sandshape.sim import SandSim, SimState
 
 TRAVEL_CLEARANCE = 0.005
@@ -165,9 +167,9 @@ class MpcStrategy(Strategy):
         # no stop on the way in: out of reach of the horizon, no candidate improves anything
         self._entered |= in_sand | ~self._masks.any(axis=(1, 2))
         self._out = np.where(in_sand, 0, self._out + 1)
-        # out of the sand for EXIT_STEPS - 1 steps since it was in: one more would end the
-        # execution as the evaluation counts it, so coming back later is not allowed
-        self._stopped |= self._entered & (self._out >= EXIT_STEPS - 1)
+        # out of the sand for SAND_EXIT_STEPS - 1 steps since it was in: one more makes an
+        # exit, and the planner makes no re-entries
+        self._stopped |= has_exited(self._entered, self._out, SAND_EXIT_STEPS - 1)
         if self._t >= self.config.max_steps - LIFT_RESERVE:
             self._stopped[:] = True
         self._t += 1
