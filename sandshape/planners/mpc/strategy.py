@@ -40,9 +40,9 @@ from collections.abc import Callable
 import numpy as np
 from scipy import ndimage
 
+from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
 from sandshape.planners.base import EpisodeBatch, Strategy
 from sandshape.planners.mpc.config import MpcConfig
-from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
 from sandshape.planners.mpc.model import LIFT, RolloutModel, Workspace
 from sandshape.sim import SandSim, SimState
 
