@@ -29,8 +29,11 @@ def evaluate(
         "several separated by ',' or ';', or --method repeated. The first is tested against "
         "each other one.",
     ),
-    goals: Path = typer.Option(
-        None, "--goals", help="Goal set file; default the shipped test set goals/test.npz."
+    goals: str = typer.Option(
+        "test",
+        "--goals",
+        help="Goal set file, or a shipped set: test (goals/test.npz, the reported table), "
+        "train, or validation (the goals training holds out; tune defaults on these).",
     ),
     episodes: int = typer.Option(
         100, "--episodes", help="Number of paired episodes (at most --max-episodes)."
@@ -39,6 +42,12 @@ def evaluate(
         MAX_EPISODES, "--max-episodes", help="Raise to run more episodes than this guard allows."
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of goals, placements and starts."),
+    seeds: str = typer.Option(
+        None,
+        "--seeds",
+        help="Several seeds, e.g. 0,1,2 (replaces --seed): each seed's table, then the mean "
+        "over seeds with the per-seed range; --json/--csv hold every seed, --plots the first.",
+    ),
     json_path: Path = typer.Option(None, "--json", help="Write summary and per-episode JSON."),
     csv_path: Path = typer.Option(None, "--csv", help="Write per-episode CSV."),
     plots: Path = typer.Option(None, "--plots", help="Directory for PNG plots."),
@@ -57,17 +66,20 @@ def evaluate(
     from rich.console import Console
 
     from sandshape.atomic import Output, created_folders, prepare_outputs
+    from sandshape.commands.goal_choice import goal_file, load_goals
     from sandshape.env.config import EnvConfig
     from sandshape.evaluate import EvalConfig, parse_methods, report
     from sandshape.evaluate import evaluate as run_evaluation
     from sandshape.evaluate.methods import check_methods
-    from sandshape.goals import default_goal_set_path, load_goal_set
 
     if episodes > max_episodes:
         raise ConfigError(
             f"--episodes {episodes} exceeds the limit of {max_episodes} episodes (results of "
             "every episode are kept in memory); pass --max-episodes to raise the limit"
         )
+    from sandshape.evaluate.seeds import parse_seeds
+
+    seed_list = parse_seeds(seeds) if seeds is not None else None
     names = parse_methods(method)
     check_methods(names)
     from sandshape.evaluate.mismatch import MismatchConfig
@@ -79,7 +91,7 @@ def evaluate(
         workers=workers,
         mismatch=MismatchConfig() if mismatch else None,
     )
-    goals_path = goals if goals is not None else default_goal_set_path("test")
+    goals_path = goal_file(goals)
     # Every output is checked before the evaluation starts, not after it.
     paths = prepare_outputs(
         [
@@ -90,11 +102,17 @@ def evaluate(
         {"--goals": goals_path},
     )
     new_folders = created_folders([paths.get("--json"), paths.get("--csv")], [paths.get("--plots")])
-    goal_set = load_goal_set(goals_path)
+    goal_set, _ = load_goals(goals)
     sand, _ = goal_box_configs(goals_path, goal_set)
     env_config = EnvConfig(sand=sand, height_source=height_source, robot=robot)
-    result = run_evaluation(names, goal_set, config, env_config, progress=progress)
     console = Console()
+    if seed_list is not None:
+        _evaluate_seeds(names, goal_set, config, env_config, seed_list, paths, progress, console)
+        if plots:
+            console.print(f"plots of seed {seed_list[0]} in {paths['--plots']}/", markup=False)
+        report_created(new_folders)
+        return
+    result = run_evaluation(names, goal_set, config, env_config, progress=progress)
     report.print_report(result, console)
     if json_path:
         written = report.write_json(result, paths["--json"])
@@ -106,3 +124,31 @@ def evaluate(
         report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
         console.print(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)", markup=False)
     report_created(new_folders)
+
+
+def _evaluate_seeds(names, goal_set, config, env_config, seed_list, paths, progress, console):
+    """Run every seed, print each one's table and the over-seeds table, write the files."""
+    from dataclasses import replace
+
+    from sandshape.evaluate import evaluate as run_evaluation
+    from sandshape.evaluate import report, seeds
+
+    evaluations = []
+    for s in seed_list:
+        evaluation = run_evaluation(
+            names, goal_set, replace(config, seed=s), env_config, progress=progress
+        )
+        title = f"seed {s}: {config.episodes} paired episodes"
+        console.print(report.render_table(evaluation, title))
+        evaluations.append(evaluation)
+    console.print(seeds.render_seed_table(evaluations))
+    if paths.get("--json"):
+        written = seeds.write_json(evaluations, paths["--json"])
+        console.print(f"JSON written to {written}", markup=False)
+    if paths.get("--csv"):
+        console.print(
+            f"CSV written to {seeds.write_csv(evaluations, paths['--csv'])}", markup=False
+        )
+    if paths.get("--plots"):
+        report.plot_metrics(evaluations[0], paths["--plots"] / "metrics.png")
+        report.plot_episodes(evaluations[0], paths["--plots"], goal_set.cell_size)

@@ -1,0 +1,123 @@
+"""Several seeds of one evaluation: the mean over seeds and the per-seed spread.
+
+Each seed draws its own paired episodes (goals, placements, starts). A method's number is the
+mean of its per-seed means; the spread is the lowest and highest per-seed mean (and their
+standard deviation), which says how much the table would move with another draw of the same
+size. The Wilcoxon test against the first method pools the paired episodes of all seeds
+(within a seed, episode ``k`` is the same for every method).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from sandshape.atomic import atomic_write, real_path, write_text_atomic
+from sandshape.evaluate.harness import METRIC_NAMES, Evaluation
+from sandshape.evaluate.stats import wilcoxon_p
+
+#: Summarised per seed besides the paper's metrics.
+EXTRA_METRICS = ("reentries",)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0,1,2"`` -> ``[0, 1, 2]``; ConfigError for anything but distinct integers >= 0."""
+    from sandshape.errors import ConfigError
+
+    try:
+        seeds = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds must be integers separated by ',', got {text!r}") from None
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ConfigError(f"--seeds must be distinct integers >= 0, got {text!r}")
+    return seeds
+
+
+def seed_rows(evaluations: list[Evaluation]) -> list[dict]:
+    """One row per method: per metric the per-seed means, their mean, std, min and max, and
+    the pooled Wilcoxon p-value against the first method."""
+    methods = evaluations[0].methods
+    first = methods[0]
+    rows = []
+    for method in methods:
+        row: dict = {"method": method, "seeds": [e.config.seed for e in evaluations]}
+        for metric in (*METRIC_NAMES, *EXTRA_METRICS):
+            if metric not in evaluations[0].results[method].values:
+                continue
+            means = np.array([e.results[method].values[metric].mean() for e in evaluations])
+            row[metric] = {
+                "per_seed": means.tolist(),
+                "mean": float(means.mean()),
+                "std": float(means.std(ddof=1)) if means.size > 1 else 0.0,
+                "min": float(means.min()),
+                "max": float(means.max()),
+            }
+            if method != first and metric in METRIC_NAMES:
+                pooled = [
+                    np.concatenate([e.results[m].values[metric] for e in evaluations])
+                    for m in (first, method)
+                ]
+                row[metric]["p_wilcoxon_vs_first"] = wilcoxon_p(*pooled)
+        rows.append(row)
+    return rows
+
+
+def render_seed_table(evaluations: list[Evaluation]):
+    """A rich table: mean over seeds [lowest - highest per-seed mean]."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    from sandshape.evaluate.report import METRIC_LABELS
+
+    seeds = ", ".join(str(e.config.seed) for e in evaluations)
+    n = evaluations[0].config.episodes
+    table = Table(
+        title=escape(f"mean over seeds {seeds} ({n} paired episodes each) [per-seed range]")
+    )
+    table.add_column("Method")
+    for metric in METRIC_NAMES:
+        table.add_column(escape(METRIC_LABELS[metric]), justify="right")
+    table.add_column("Re-entries / episode", justify="right")
+    for row in seed_rows(evaluations):
+        cells = [
+            f"{row[m]['mean']:.2f} [{row[m]['min']:.2f}-{row[m]['max']:.2f}]"
+            + (f" p={row[m]['p_wilcoxon_vs_first']:.1g}" if "p_wilcoxon_vs_first" in row[m] else "")
+            for m in METRIC_NAMES
+        ]
+        cells.append(f"{row['reentries']['mean']:.2f}" if "reentries" in row else "-")
+        table.add_row(escape(row["method"].upper()), *cells)
+    return table
+
+
+def write_json(evaluations: list[Evaluation], path: Path) -> Path:
+    """The over-seeds rows and every seed's full report (:func:`report.to_json`)."""
+    from sandshape.evaluate.report import to_json
+
+    data = {
+        "seeds": [e.config.seed for e in evaluations],
+        "config": asdict(evaluations[0].config) | {"seed": None},
+        "over_seeds": seed_rows(evaluations),
+        "per_seed": [to_json(e) for e in evaluations],
+    }
+    return write_text_atomic(path, json.dumps(data, indent=1) + "\n")
+
+
+def write_csv(evaluations: list[Evaluation], path: Path) -> Path:
+    """One row per (seed, method, episode)."""
+    from sandshape.evaluate.report import family_of_episodes
+
+    keys = list(next(iter(evaluations[0].results.values())).values)
+    with atomic_write(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["seed", "method", *keys, "family"])
+        for evaluation in evaluations:
+            families = family_of_episodes(evaluation)
+            for method, result in evaluation.results.items():
+                for i in range(len(result.values["episode"])):
+                    values = (result.values[k][i].item() for k in keys)
+                    writer.writerow([evaluation.config.seed, method, *values, families[i]])
+    return real_path(path)
