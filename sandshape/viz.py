@@ -381,7 +381,7 @@ def plot_metric_bars(
 
     figure = new_figure((4 * len(metrics), 3.4))
     axes = figure.subplots(1, len(metrics), squeeze=False)[0]
-    names = [row["method"].upper() for row in rows]
+    names = [row.get("label", row["method"].upper()) for row in rows]
     colours = colormaps["tab10"](np.arange(len(rows)))
     for ax, metric in zip(axes, metrics, strict=True):
         means = [row[metric]["mean"] for row in rows]
@@ -433,7 +433,7 @@ def plot_episode_maps(
             final,
             row[1],
             config,
-            title=f"{method.upper()} final",
+            title=f"{method} final",
             vmin=lo,
             vmax=hi,
             cmap=HEIGHT_CMAP,

@@ -66,6 +66,8 @@ class ShapingCore:
         self._goal_points = np.zeros((*shape, 3))
         self.ee_pos = np.zeros((batch_size, 3))
         self.ee_prev = np.zeros((batch_size, 3))
+        self.observed_heights = np.full(shape, config.sand.h0)
+        """``(B, H, W)`` heights of the latest observation [m], as the height source saw them."""
         self.steps = np.zeros(batch_size, dtype=np.int64)
         self.started = np.zeros(batch_size, dtype=bool)
         self._low = np.asarray(config.workspace_low)
@@ -184,15 +186,22 @@ class ShapingCore:
     # -- observation and reward --------------------------------------------------------------
     def observe(self) -> dict[str, np.ndarray]:
         """The normalised observation of every box."""
+        # kept: a sensor draws noise per call, so a planner reads this copy, not a new look
+        self.observed_heights = np.array(self.height_source.observe(self.sim), dtype=np.float64)
         return build_observation(
             self.ee_pos,
             self.ee_prev,
             self.goal,
-            self.height_source.observe(self.sim),
+            self.observed_heights,
             self.sim.tool_mask(),
             self.goal_mask,
             self.config,
         )
+
+    def observed(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of what a planner may know: the heights of the latest observation ``(B, H,
+        W)`` [m] and the measured tool positions ``(B, 3)`` [m]."""
+        return self.observed_heights.copy(), self.ee_pos.copy()
 
     def _reward(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         cfg, sand = self.config.reward, self.config.sand

@@ -171,6 +171,7 @@ def rollout(
     start = core.sim.heights.copy()
     # a read-only handle on the true sand: copies only, a strategy cannot change it
     strategy.bind_sim(core.sim.get_state)
+    strategy.bind_observed(core.observed)
     strategy.reset(batch, obs)
     horizon = np.array(strategy.horizon, dtype=np.int64)
     longest = int(horizon.max(initial=0))

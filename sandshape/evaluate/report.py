@@ -21,6 +21,25 @@ METRIC_LABELS = {
 
 TRACKING_LABEL = "Tracking error [mm]"
 
+#: Options that make a method privileged: it reads what no other method is given.
+PRIVILEGED_OPTIONS = {"oracle": "oracle"}
+
+
+def display_name(method: str) -> str:
+    """How a method is shown in tables and plots: ``BCPP``, ``BCPP:TOOL_DEPTH=LOWEST``, and a
+    privileged variant named as such, ``mpc:oracle=true`` -> ``MPC (oracle)``."""
+    from sandshape.evaluate.methods import MethodSpec
+
+    spec = MethodSpec.parse(method)
+    marks = [
+        PRIVILEGED_OPTIONS[key]
+        for key, value in spec.options
+        if key in PRIVILEGED_OPTIONS and value.strip().lower() in ("true", "1", "yes", "on")
+    ]
+    rest = tuple((k, v) for k, v in spec.options if k not in PRIVILEGED_OPTIONS)
+    text = MethodSpec(spec.name, rest).label.upper()
+    return text + "".join(f" ({mark})" for mark in marks)
+
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
     """One row per method: mean, std and the tests against the first method, per metric.
@@ -90,7 +109,7 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
         cells = [_cell(row[m]) for m in METRIC_NAMES]
         if tracking:
             cells.append(_cell(row["tracking_error_mm"]))
-        table.add_row(escape(row["method"].upper()), *cells)
+        table.add_row(escape(display_name(row["method"])), *cells)
     return table
 
 
@@ -99,7 +118,7 @@ def render_tests_table(evaluation: Evaluation):
     from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=f"p-values against {evaluation.methods[0].upper()}")
+    table = Table(title=escape(f"p-values against {display_name(evaluation.methods[0])}"))
     table.add_column("Method")
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]) + " MW / Wilcoxon", justify="right")
@@ -108,7 +127,7 @@ def render_tests_table(evaluation: Evaluation):
             f"{row[m]['p_vs_first']:.2g} / {row[m]['p_wilcoxon_vs_first']:.2g}"
             for m in METRIC_NAMES
         ]
-        table.add_row(row["method"].upper(), *cells)
+        table.add_row(escape(display_name(row["method"])), *cells)
     return table
 
 
@@ -118,7 +137,7 @@ def print_report(evaluation: Evaluation, console=None) -> None:
 
     console = console or Console()
     n = evaluation.config.episodes
-    first = evaluation.methods[0].upper()
+    first = display_name(evaluation.methods[0])
     world = ", perturbed sand (model mismatch)" if evaluation.config.mismatch else ""
     title = f"{n} paired episodes, seed {evaluation.config.seed}{world}"
     console.print(render_table(evaluation, title))
@@ -132,7 +151,7 @@ def print_report(evaluation: Evaluation, console=None) -> None:
         "Execution counts to the last step in the sand; re-entries (returns after three steps "
         "out): "
         + ", ".join(
-            f"{row['method'].upper()} {row['reentries']['total']} in "
+            f"{display_name(row['method'])} {row['reentries']['total']} in "
             f"{row['reentries']['episodes']} episodes"
             for row in summary_rows(evaluation)
             if "reentries" in row
@@ -144,7 +163,7 @@ def print_report(evaluation: Evaluation, console=None) -> None:
         "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
         f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s ("
         + ", ".join(
-            f"{m.upper()} {evaluation.results[m].wall_time_s / n * 1000:.1f} ms/episode"
+            f"{display_name(m)} {evaluation.results[m].wall_time_s / n * 1000:.1f} ms/episode"
             for m in evaluation.methods
         )
         + ").",
@@ -211,6 +230,7 @@ def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
 
     rows = summary_rows(evaluation)
     for row in rows:
+        row["label"] = display_name(row["method"])
         for metric in METRIC_NAMES:
             row[metric]["stars"] = significance_stars(row[metric].get("p_vs_first", 1.0))
     title = f"{evaluation.config.episodes} paired episodes (mean ± std)"
@@ -227,7 +247,9 @@ def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> 
     written = []
     for episode, (goal, _) in sorted(first.snapshots.items()):
         config = SandConfig(grid_shape=goal.shape, cell_size=cell_size)
-        panels = [(m, *evaluation.results[m].snapshots[episode]) for m in evaluation.methods]
+        panels = [
+            (display_name(m), *evaluation.results[m].snapshots[episode]) for m in evaluation.methods
+        ]
         path = directory / f"episode_{episode:03d}.png"
         written.append(plot_episode_maps(panels, f"episode {episode}", path, config))
     return written

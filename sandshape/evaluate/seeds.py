@@ -71,7 +71,7 @@ def render_seed_table(evaluations: list[Evaluation]):
     from rich.markup import escape
     from rich.table import Table
 
-    from sandshape.evaluate.report import METRIC_LABELS
+    from sandshape.evaluate.report import METRIC_LABELS, display_name
 
     seeds = ", ".join(str(e.config.seed) for e in evaluations)
     n = evaluations[0].config.episodes
@@ -89,7 +89,7 @@ def render_seed_table(evaluations: list[Evaluation]):
             for m in METRIC_NAMES
         ]
         cells.append(f"{row['reentries']['mean']:.2f}" if "reentries" in row else "-")
-        table.add_row(escape(row["method"].upper()), *cells)
+        table.add_row(escape(display_name(row["method"])), *cells)
     return table
 
 

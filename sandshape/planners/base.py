@@ -52,7 +52,8 @@ class Strategy(ABC):
     ``horizon[b]`` steps of episode ``b``; after each :meth:`act` it ends the episodes that
     :meth:`finished` reports (their length is the steps taken before that call). Before
     :meth:`reset` it hands every strategy a read-only handle on the true sand through
-    :meth:`bind_sim`.
+    :meth:`bind_sim` (for privileged planners, named as such) and one on what the height
+    source observed and where the tool was measured through :meth:`bind_observed`.
 
     A strategy the harness builds by name (see :mod:`sandshape.evaluate.methods`) sets the
     class attribute ``config_class`` to a frozen dataclass whose fields all have defaults and
@@ -73,6 +74,12 @@ class Strategy(ABC):
     def bind_sim(self, get_state: Callable[[], SimState]) -> None:  # noqa: B027 (optional hook)
         """Receive ``get_state``: it returns a copied snapshot of the true boxes, never a handle
         that could change them. Strategies that plan on the sand keep it; by default ignored."""
+
+    def bind_observed(  # noqa: B027 (optional hook)
+        self, get_observed: Callable[[], tuple[np.ndarray, np.ndarray]]
+    ) -> None:
+        """Receive ``get_observed``: it returns copies of the latest observed heights ``(B, H,
+        W)`` [m] and the measured tool positions ``(B, 3)`` [m]. By default ignored."""
 
     @abstractmethod
     def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:

@@ -106,6 +106,7 @@ def collect_demonstrations(
         planner = make_demonstrator(demonstrator, planner_config)
         # planners that plan on the true sand (MPC) read the demonstration boxes themselves
         planner.bind_sim(core.sim.get_state)
+        planner.bind_observed(core.observed)
         planner.reset(batch, obs)
         total = np.zeros(n_envs)
         sigma = np.where(rng.uniform(size=n_envs) < noisy_share, noise, 0.0)[:, None]

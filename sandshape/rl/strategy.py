@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +33,7 @@ class RlConfig:
 
 
 # Settings that change what the policy sees or what its actions do: they must match training.
-_OBSERVATION_FIELDS = ("max_delta", "height_diff_scale_mm", "height_source")
+_OBSERVATION_FIELDS = ("max_delta", "height_diff_scale_mm")
 _SAND_FIELDS = ("grid_shape", "cell_size", "h0", "tool_size")
 
 
@@ -73,6 +74,13 @@ class RlStrategy(Strategy):
                     f"policy {self.policy.path.name} was trained with {name}="
                     f"{getattr(trained, name)}, the environment has {getattr(env, name)}"
                 )
+        if env.height_source != trained.height_source:
+            # the same observation on another sensor: the paper's H^R against H^P comparison
+            warnings.warn(
+                f"policy {self.policy.path.name} was trained on {trained.height_source} "
+                f"heights and runs on {env.height_source} heights",
+                stacklevel=2,
+            )
         for name in _SAND_FIELDS:
             if tuple(np.atleast_1d(getattr(env.sand, name))) != tuple(
                 np.atleast_1d(getattr(trained.sand, name))

@@ -113,12 +113,41 @@ def test_deterministic_for_a_seed_and_the_same_alone_or_in_a_batch(shipped):
     assert not np.array_equal(other_seed.final, first.final)
 
 
-def test_needs_the_simulator():
+def test_needs_the_observations_or_for_the_oracle_the_simulator():
     batch = EpisodeBatch(
         np.full((1, 32, 32), H0), np.zeros((1, 32, 32), bool), np.zeros((1, 3)), ENV, ()
     )
-    with pytest.raises(RuntimeError, match="bind_sim"):
+    with pytest.raises(RuntimeError, match="bind_observed"):
         MpcStrategy().reset(batch, {})
+    with pytest.raises(RuntimeError, match="bind_sim"):
+        MpcStrategy(MpcConfig(oracle=True)).reset(batch, {})
+
+
+class Blindfolded(MpcStrategy):
+    """MPC whose handle on the true sand fails when it is read."""
+
+    def bind_sim(self, get_state):
+        def refuse():
+            raise AssertionError("the default MPC read the true simulator state")
+
+        super().bind_sim(refuse)
+
+
+def test_default_plans_on_the_observation_and_the_oracle_on_the_true_state(shipped):
+    """Without the oracle MPC never reads the simulator; on the privileged heights (which are
+    the true ones) it still does about as well as the oracle, which plans on the simulator's
+    full state."""
+    observed = rollout(Blindfolded(SMALL), _batch(shipped, [0, 150, 250]))
+    oracle_config = MpcConfig(horizon=3, samples=12, iters=2, elites=3, oracle=True)
+    oracle = rollout(MpcStrategy(oracle_config), _batch(shipped, [0, 150, 250]))
+    batch = _batch(shipped, [0, 150, 250])
+    mine = metrics.height_diff_mm(batch.goals, observed.final, batch.goal_masks)
+    theirs = metrics.height_diff_mm(batch.goals, oracle.final, batch.goal_masks)
+    start = metrics.height_diff_mm(batch.goals, observed.start, batch.goal_masks)
+    assert (mine < 0.7 * start).all() and (theirs < 0.7 * start).all()
+    assert abs(mine.mean() - theirs.mean()) < 0.5 * theirs.mean()
+    with pytest.raises(AssertionError, match="true simulator state"):
+        rollout(Blindfolded(oracle_config), _batch(shipped, [0]))
 
 
 def test_presets_fill_what_is_not_given_and_options_override():

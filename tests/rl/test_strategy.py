@@ -58,6 +58,15 @@ def test_a_policy_refuses_an_environment_it_was_not_trained_for(policy_path, sma
         validate(strategy, small_goals, EnvConfig(max_delta=0.02), 2, seed=0)
 
 
+def test_a_policy_trained_on_privileged_heights_runs_on_reconstructed_ones_with_a_warning(
+    policy_path, small_goals
+):
+    strategy = RlStrategy(RlConfig(path=str(policy_path)))
+    with pytest.warns(UserWarning, match="trained on privileged heights and runs on reconstructed"):
+        result = validate(strategy, small_goals, EnvConfig(height_source="reconstructed"), 2, 0)
+    assert result["execution_steps"] >= 0
+
+
 def test_missing_shipped_policy_is_one_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(rl_strategy, "DEFAULT_POLICY", tmp_path / "none.safetensors")
     with pytest.raises(PolicyFileError, match="no trained policy is shipped"):

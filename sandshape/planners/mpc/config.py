@@ -55,6 +55,9 @@ class MpcConfig:
         How far below the deepest goal height the tool may go [m].
     max_steps : int
         Episode length cap [steps]; the tool is lifted out before it.
+    oracle : bool
+        Plan on the true simulator state (a privileged planner, shown as "MPC (oracle)")
+        instead of on what the height source observes and where the tool was measured.
     """
 
     preset: Preset = "default"
@@ -70,6 +73,7 @@ class MpcConfig:
     stop_tol_mm: float = 0.0
     overdig: float = 0.01
     max_steps: int = 40
+    oracle: bool = False
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:

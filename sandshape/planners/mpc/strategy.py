@@ -1,4 +1,14 @@
-"""``MpcStrategy``: receding-horizon cross-entropy planning on copies of the true sand boxes.
+"""``MpcStrategy``: receding-horizon cross-entropy planning on copies of the observed boxes.
+
+What it plans on
+----------------
+By default the planner knows what any other method may know: the height map the height source
+observed last (the simulator's heights under ``privileged``, the depth camera's reconstruction
+under ``reconstructed``) and the measured tool position. Each decision it builds its own box
+from them (:meth:`SandSim.reset` to the observed heights, the tool placed at its measured
+position) and plans on copies of that box with its nominal sand model. ``oracle=True`` plans on
+copies of the true simulator state instead (its hidden bookkeeping included): a privileged
+upper reference, labelled "MPC (oracle)" in tables and plots.
 
 Why the cross-entropy method over end-effector increments
 ---------------------------------------------------------
@@ -16,8 +26,8 @@ would give, among the random samples.
 
 Each decision
 -------------
-1. Copy the current boxes (``SandSim.get_state``) ``K`` times each into one simulator of
-   ``n * K`` boxes, on the planner's nominal sand model.
+1. Copy the current boxes (the observed ones, or the true ones for the oracle) ``K`` times each
+   into one simulator of ``n * K`` boxes, on the planner's nominal sand model.
 2. For ``iters`` iterations, sample ``K`` sequences of ``horizon`` actions around the mean
    (the previous plan shifted by one step, the warm start; in the first iteration half of them
    around the goal-seeking proposal instead), roll them out followed by a lift out of the
@@ -108,7 +118,8 @@ def seek_goal(
 class MpcStrategy(Strategy):
     """Sampling-based model-predictive control on the simulator itself (see module docstring).
 
-    Needs the true simulator state: the harness calls :meth:`bind_sim` before :meth:`reset`.
+    Needs the observations (:meth:`bind_observed`), or with ``oracle=True`` the true simulator
+    state (:meth:`bind_sim`); the harness binds both before :meth:`reset`.
 
     Parameters
     ----------
@@ -123,6 +134,7 @@ class MpcStrategy(Strategy):
         super().__init__()
         self.config = config or MpcConfig()
         self._get_state: Callable[[], SimState] | None = None
+        self._get_observed: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
         self.decisions = 0
         """Planning decisions taken (summed over boxes) since the last reset."""
         self.trace: list[np.ndarray] = []
@@ -131,9 +143,18 @@ class MpcStrategy(Strategy):
     def bind_sim(self, get_state: Callable[[], SimState]) -> None:
         self._get_state = get_state
 
+    def bind_observed(self, get_observed: Callable[[], tuple[np.ndarray, np.ndarray]]) -> None:
+        self._get_observed = get_observed
+
     def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
-        if self._get_state is None:
-            raise RuntimeError("MpcStrategy needs the simulator: call bind_sim before reset")
+        if self.config.oracle and self._get_state is None:
+            raise RuntimeError(
+                "MpcStrategy(oracle=True) needs the simulator: call bind_sim before reset"
+            )
+        if not self.config.oracle and self._get_observed is None:
+            raise RuntimeError(
+                "MpcStrategy needs the observations: call bind_observed before reset"
+            )
         cfg, env = self.config, batch.config
         self._env = env
         self._goals = batch.goals
@@ -145,7 +166,8 @@ class MpcStrategy(Strategy):
         self._stopped = np.zeros(batch.size, dtype=bool)
         self._entered = np.zeros(batch.size, dtype=bool)
         self._out = np.zeros(batch.size, dtype=np.int64)
-        # a copy of the true boxes, only to ask whether each tool is in the sand
+        # the planner's own boxes: asked whether each tool is in the sand, and (unless it is
+        # the oracle) rebuilt from each observation
         self._probe = SandSim(env.sand, batch_size=batch.size)
         self._t = 0
         self.decisions = 0
@@ -157,12 +179,25 @@ class MpcStrategy(Strategy):
         """``(B,)`` bool: the planner has lifted out for good."""
         return self._stopped.copy()
 
+    def _current_state(self) -> SimState:
+        """The boxes to plan from: the true ones (oracle) or the observed ones."""
+        if self.config.oracle:
+            state = self._get_state()
+            self._probe.set_state(state)
+            return state
+        heights, pos = self._get_observed()
+        sand = self._env.sand
+        # a sensor's gaps and outliers become the flat bed and the simulator's height range
+        heights = np.clip(np.nan_to_num(heights, nan=sand.h0), 0.0, sand.max_height)
+        self._probe.reset(heights)
+        self._probe.step(pos)  # places the tool where it was measured (settles the bed too)
+        return self._probe.get_state()
+
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        state = self._get_state()
+        state = self._current_state()
         pos = state.tool_pos
         self.trace.append(pos)
         top = self._workspace.high[:, 2]
-        self._probe.set_state(state)
         in_sand = self._probe.immersed()
         # no stop on the way in: out of reach of the horizon, no candidate improves anything
         self._entered |= in_sand | ~self._masks.any(axis=(1, 2))
