@@ -3,11 +3,15 @@
 1. Planning time per decision with the default settings at B = 1 (episodes one at a time) and
    per decision per box at B = 100 (all episodes in one batch), timed around ``act`` only (the
    environment's own step is not planning). Target: <= 50 ms per decision on 2 cores.
-2. Height Diff of the paired test episodes against the planning budget ``samples x horizon``
+2. Height Diff of paired episodes against the planning budget ``samples x horizon``
    (``iters`` at its default), beside B-CPP on the same episodes; written to
    ``docs/mpc_budget.png``.
 
-    python benchmarks/mpc_speed.py [--episodes 20] [--timing-episodes 10] [--out PNG]
+The episodes come from ``--goals``, by default the validation goals (held out of the training
+set): MPC's presets are chosen here, so the test set stays untouched.
+
+    python benchmarks/mpc_speed.py [--goals validation] [--episodes 20] [--timing-episodes 10]
+        [--out PNG]
 
 The last line is ``ms_per_decision_b1=... ms_per_decision_per_box_b100=... target_met=...``.
 """
@@ -23,7 +27,7 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.evaluate.harness import episode_batch, episode_metrics, rollout
-from sandshape.goals import default_goal_set_path, load_goal_set
+from sandshape.commands.goal_choice import load_goals
 from sandshape.planners import BcppStrategy
 from sandshape.planners.mpc import MpcConfig, MpcStrategy
 
@@ -88,8 +92,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20, help="episodes per budget point")
     parser.add_argument("--timing-episodes", type=int, default=10, help="episodes timed at B=1")
     parser.add_argument("--out", type=Path, default=Path("docs/mpc_budget.png"))
+    parser.add_argument(
+        "--goals", default="validation", help="goal file, or test, train or validation"
+    )
     args = parser.parse_args()
-    goals = load_goal_set(default_goal_set_path("test"))
+    goals, described = load_goals(args.goals)
+    print(f"goals: {described}")
     env = EnvConfig()
     print(f"load: {os.getloadavg()[0]:.2f} (1-min average) on {os.cpu_count()} cores")
     run(MpcConfig(horizon=2, samples=8, iters=1, elites=2), goals, np.arange(2), env, 2)  # JIT
