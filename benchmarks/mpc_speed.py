@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sandshape.commands.goal_choice import load_goals
 from sandshape.env.config import EnvConfig
 from sandshape.evaluate.harness import episode_batch, episode_metrics, rollout
-from sandshape.commands.goal_choice import load_goals
 from sandshape.planners import BcppStrategy
 from sandshape.planners.mpc import MpcConfig, MpcStrategy
 
