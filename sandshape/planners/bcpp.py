@@ -34,9 +34,16 @@ class ToolDepth(str, Enum):
     """The deepest goal cell under the footprint: every covered cell is reached."""
     HIGHEST = "highest"
     """The shallowest goal cell under the footprint: never deeper than the goal."""
+    MEDIAN = "median"
+    """The median goal height of the goal cells under the footprint."""
 
 
-_REDUCERS = {ToolDepth.MEAN: np.mean, ToolDepth.LOWEST: np.min, ToolDepth.HIGHEST: np.max}
+_REDUCERS = {
+    ToolDepth.MEAN: np.mean,
+    ToolDepth.LOWEST: np.min,
+    ToolDepth.HIGHEST: np.max,
+    ToolDepth.MEDIAN: np.median,
+}
 
 
 @dataclass(frozen=True)
@@ -50,7 +57,13 @@ class BcppConfig:
     diagonal_regions : bool
         Whether diagonal neighbours join one region (8-connectivity) in the flood fill.
     tool_depth : ToolDepth
-        How the goal heights under the footprint set each waypoint's z.
+        How the goal heights under the footprint set each waypoint's z. Default ``lowest``:
+        chosen on validation episodes of the training goals (``sandshape evaluate --goals
+        validation --seeds 0,1,2``, 100 episodes each), where it left 2.60 mm of Height Diff
+        against 3.27 mm for ``mean``, 3.37 mm for ``median`` and 3.81 mm for ``highest`` in
+        the same steps (a trench wall slides back into the cut, so reaching the deepest cell
+        pays); ``overshoot=1`` (2.72 mm) and ``diagonal_regions=False`` (2.60 mm) did not
+        improve on it.
     overshoot : float
         How far each sweep line continues past the region's edge, rising to the surface, to
         push its berm off the region [cells]; 0 stops at the edge.
@@ -64,7 +77,7 @@ class BcppConfig:
 
     clearance: float = 0.02
     diagonal_regions: bool = True
-    tool_depth: ToolDepth = ToolDepth.MEAN
+    tool_depth: ToolDepth = ToolDepth.LOWEST
     overshoot: float = 0.0
     slack: float = 3.0
 
