@@ -5,8 +5,10 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 import time
+import warnings
 import zlib
 from collections import deque
 from collections.abc import Sequence
@@ -349,6 +351,8 @@ def _init_worker(goals: GoalSet, config: EvalConfig, env_config: EnvConfig) -> N
     import numba
 
     numba.set_num_threads(1)
+    # a worker's warning reaches the terminal as one line, as the parent's does
+    warnings.showwarning = lambda message, *_, **__: print(f"warning: {message}", file=sys.stderr)
     global _WORKER_ARGS
     _WORKER_ARGS = (goals, config, env_config)
 
