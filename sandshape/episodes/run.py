@@ -115,6 +115,7 @@ def rollout(
     start = core.sim.heights.copy()
     # a read-only handle on the true sand: copies only, a strategy cannot change it
     strategy.bind_sim(core.sim.get_state)
+    strategy.bind_observed(core.observed)
     strategy.reset(batch, obs)
     planned = np.array(strategy.horizon, dtype=np.int64)
     horizon = planned.copy() if length is None else np.full(batch.size, length, dtype=np.int64)

@@ -83,6 +83,12 @@ class Strategy(ABC):
         """Receive ``get_state``: it returns a copied snapshot of the true boxes, never a handle
         that could change them. Strategies that plan on the sand keep it; by default ignored."""
 
+    def bind_observed(  # noqa: B027 (optional hook)
+        self, get_observed: Callable[[], tuple[np.ndarray, np.ndarray]]
+    ) -> None:
+        """Receive ``get_observed``: it returns copies of the latest observed heights ``(B, H,
+        W)`` [m] and the measured tool positions ``(B, 3)`` [m]. By default ignored."""
+
     @abstractmethod
     def reset(self, batch: EpisodeBatch, obs: dict[str, np.ndarray]) -> None:
         """Prepare for B new episodes; must set ``self.horizon`` ``(B,)`` [steps]."""

@@ -19,11 +19,11 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.env.observations import build_observation
+from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.evaluate import metrics
 from sandshape.goals.goal import goal_mask
 from sandshape.perception.occluders import Occluders
 from sandshape.perception.reconstruct import Reconstructor
-from sandshape.episodes.strategy import EpisodeBatch, Strategy
 from sandshape.robot.kinematics import UR5eKinematics
 from sandshape.robot.trajectory import plan_trajectory
 from sandshape.sim import SandSim
@@ -113,12 +113,18 @@ def run_closed_loop(
         depth = camera.capture()[None]
         return reconstruct(depth, _occluders(robot, kinematics, sand.tool_size)).heights[0]
 
+    # where the method believes the tool is: measured after each segment, commanded within one
+    believed = [np.zeros(3)]
+
     def belief():
         # a model box reset to what the camera saw, the tool where the arm holds it
         model = SandSim(sand, batch_size=1)
         model.reset(observed[None])
-        model.step(ee[None])
+        model.step(believed[0][None])
         return model.get_state()
+
+    def seen() -> tuple[np.ndarray, np.ndarray]:
+        return observed[None].copy(), believed[0][None].copy()
 
     def observation(position, previous, heights):
         return build_observation(position[None], previous[None], goal[None], heights[None],
@@ -136,7 +142,9 @@ def run_closed_loop(
     batch = batch.with_start(ee[None])
     observed = observe()
     obs = observation(ee, ee, observed)
+    believed[0] = ee.copy()
     strategy.bind_sim(belief)
+    strategy.bind_observed(seen)
     strategy.reset(batch, obs)
     horizon = int(np.asarray(strategy.horizon)[0])
     limit = horizon if max_steps is None else min(horizon, int(max_steps))
@@ -151,12 +159,14 @@ def run_closed_loop(
             target = np.clip(command + action * env.max_delta, low, high)
             targets.append(target)
             previous, command = command, target
+            believed[0] = command
             obs = observation(command, previous, observed)
         if not targets:
             break
         traj = plan_trajectory(np.vstack([robot.tool_position()[None], targets]), robot.robot)
         robot.execute(traj)
         previous, ee = command, robot.tool_position()
+        believed[0] = ee.copy()
         steps += len(targets)
         segments += 1
         observed = observe()

@@ -8,6 +8,8 @@ from sandshape.episodes.metrics import (
     changed_percent,
     execution_steps,
     height_diff_mm,
+    sand_reentries,
+    steps_to_first_exit,
 )
 
 __all__ = [
@@ -18,4 +20,6 @@ __all__ = [
     "changed_percent",
     "execution_steps",
     "height_diff_mm",
+    "sand_reentries",
+    "steps_to_first_exit",
 ]

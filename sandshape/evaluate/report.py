@@ -18,6 +18,25 @@ METRIC_NAMES = PAPER_METRICS
 METRIC_LABELS = {name: METRICS[name].heading for name in PAPER_METRICS}
 TRACKING_LABEL = METRICS["tracking_error_mm"].heading
 
+#: Options that make a method privileged: it reads what no other method is given.
+PRIVILEGED_OPTIONS = {"oracle": "oracle"}
+
+
+def display_name(method: str) -> str:
+    """How a method is shown in tables and plots: ``BCPP``, ``BCPP:TOOL_DEPTH=LOWEST``, and a
+    privileged variant named as such, ``mpc:oracle=true`` -> ``MPC (oracle)``."""
+    from sandshape.evaluate.methods import MethodSpec
+
+    spec = MethodSpec.parse(method)
+    marks = [
+        PRIVILEGED_OPTIONS[key]
+        for key, value in spec.options
+        if key in PRIVILEGED_OPTIONS and value.strip().lower() in ("true", "1", "yes", "on")
+    ]
+    rest = tuple((k, v) for k, v in spec.options if k not in PRIVILEGED_OPTIONS)
+    text = MethodSpec(spec.name, rest).label.upper()
+    return text + "".join(f" ({mark})" for mark in marks)
+
 
 def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> list[dict]:
     """One row per method: mean, std and the tests against the first method, per metric.
@@ -44,6 +63,9 @@ def summary_rows(evaluation: Evaluation, episodes: np.ndarray | None = None) -> 
             row["tracking_error_mm"] = asdict(
                 Summary.of(mine if episodes is None else mine[episodes])
             )
+        if "reentries" in values:  # returns into the sand after an exit, counted in Execution
+            mine = values["reentries"] if episodes is None else values["reentries"][episodes]
+            row["reentries"] = {"total": int(mine.sum()), "episodes": int((mine > 0).sum())}
         rows.append(row)
     return rows
 
@@ -84,7 +106,7 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
         cells = [_cell(row[m]) for m in METRIC_NAMES]
         if tracking:
             cells.append(_cell(row["tracking_error_mm"]))
-        table.add_row(escape(row["method"].upper()), *cells)
+        table.add_row(escape(display_name(row["method"])), *cells)
     return table
 
 
@@ -93,7 +115,7 @@ def render_tests_table(evaluation: Evaluation):
     from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=f"p-values against {evaluation.methods[0].upper()}")
+    table = Table(title=escape(f"p-values against {display_name(evaluation.methods[0])}"))
     table.add_column("Method")
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]) + " MW / Wilcoxon", justify="right")
@@ -102,7 +124,7 @@ def render_tests_table(evaluation: Evaluation):
             f"{row[m]['p_vs_first']:.2g} / {row[m]['p_wilcoxon_vs_first']:.2g}"
             for m in METRIC_NAMES
         ]
-        table.add_row(row["method"].upper(), *cells)
+        table.add_row(escape(display_name(row["method"])), *cells)
     return table
 
 
@@ -112,7 +134,7 @@ def print_report(evaluation: Evaluation, console=None) -> None:
 
     console = console or Console()
     n = evaluation.config.episodes
-    first = evaluation.methods[0].upper()
+    first = display_name(evaluation.methods[0])
     world = ", perturbed sand (model mismatch)" if evaluation.config.mismatch else ""
     title = f"{n} paired episodes, seed {evaluation.config.seed}{world}"
     console.print(render_table(evaluation, title))
@@ -123,11 +145,22 @@ def print_report(evaluation: Evaluation, console=None) -> None:
     if len(evaluation.methods) > 1:
         console.print(render_tests_table(evaluation))
     console.print(
+        "Execution counts to the last step in the sand; re-entries (returns after three steps "
+        "out): "
+        + ", ".join(
+            f"{display_name(row['method'])} {row['reentries']['total']} in "
+            f"{row['reentries']['episodes']} episodes"
+            for row in summary_rows(evaluation)
+            if "reentries" in row
+        ),
+        markup=False,
+    )
+    console.print(
         f"Marks: Mann-Whitney U (two-sided, unpaired, as in the paper) of {first} against each "
         "other method: ** p < 0.01, *** p < 0.001. The Wilcoxon signed-rank test uses the "
         f"pairing of the episodes.  Wall time {evaluation.wall_time_s:.1f} s ("
         + ", ".join(
-            f"{m.upper()} {evaluation.results[m].wall_time_s / n * 1000:.1f} ms/episode"
+            f"{display_name(m)} {evaluation.results[m].wall_time_s / n * 1000:.1f} ms/episode"
             for m in evaluation.methods
         )
         + ").",
@@ -201,6 +234,7 @@ def plot_metrics(evaluation: Evaluation, path: Path) -> Path:
 
     rows = summary_rows(evaluation)
     for row in rows:
+        row["label"] = display_name(row["method"])
         for metric in METRIC_NAMES:
             row[metric]["stars"] = significance_stars(row[metric].get("p_vs_first", 1.0))
     title = f"{evaluation.config.episodes} paired episodes (mean ± std)"
@@ -217,7 +251,9 @@ def plot_episodes(evaluation: Evaluation, directory: Path, cell_size: float) -> 
     written = []
     for episode, (goal, _) in sorted(first.snapshots.items()):
         config = SandConfig(grid_shape=goal.shape, cell_size=cell_size)
-        panels = [(m, *evaluation.results[m].snapshots[episode]) for m in evaluation.methods]
+        panels = [
+            (display_name(m), *evaluation.results[m].snapshots[episode]) for m in evaluation.methods
+        ]
         path = directory / f"episode_{episode:03d}.png"
         written.append(plot_episode_maps(panels, f"episode {episode}", path, config))
     return written
