@@ -132,7 +132,7 @@ def calibrate(
     sand: SandConfig,
     markers: list[Marker] | tuple[Marker, ...] = (),
 ) -> Calibration:
-    """Fit the camera's pose from a depth image ``(h, w)`` [m] of the flat bed at ``sand.h0``.
+    """Fit the camera's pose from a depth image ``(h, w)`` [m] of the flat bed (at ``h0``).
 
     Parameters
     ----------
