@@ -91,7 +91,7 @@ def _yaw(angle: float) -> np.ndarray:
 
 def fit_plane(points: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
     """Least-squares plane of ``points`` (N, 3) with outliers beyond 3 sigma dropped (a few
-    rounds): unit normal, offset ``n . p = offset``, and the inlier mask."""
+    rounds): unit normal, offset ``dot(n, p) = offset``, and the inlier mask."""
     keep = np.ones(len(points), dtype=bool)
     for _ in range(FIT_ROUNDS):
         centre = points[keep].mean(axis=0)
