@@ -10,7 +10,9 @@ the machine's load average is printed with them.
 
 Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]``.
 The last line is ``ratio_b1=<x> ratio_b256=<y>``: sandshape env steps per second (one batched
-step of B boxes counts as B steps) over the reference model's steps per second.
+step of B boxes counts as B steps) over the reference model's steps per second; the line before
+it gives the same ratios per CPU-second of each (all threads of this process), which other
+processes on the cores disturb less than wall-clock rates.
 """
 
 from __future__ import annotations
@@ -71,8 +73,9 @@ def time_sandshape(
     return steps / elapsed, steps / cpu, in_sand / (batch * episodes), drift, unconverged
 
 
-def time_reference(config: SandConfig, moves: np.ndarray) -> float:
-    """Steps per second of the reference model on the same moves (one box)."""
+def time_reference(config: SandConfig, moves: np.ndarray) -> tuple[float, float]:
+    """Steps per second (wall clock and per CPU-second) of the reference model on the same
+    moves (one box)."""
     model = ReferenceSandModel()
     width, depth = config.box_size
     # box corner [m] -> box centre [mm]
@@ -81,10 +84,10 @@ def time_reference(config: SandConfig, moves: np.ndarray) -> float:
     z_mm = moves[:, 0, 2] * 1000.0
     model.step(float(x_mm[0]), float(y_mm[0]), float(z_mm[0]) + 100.0)  # warm-up, above sand
     model.reset()
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.process_time()
     for x, y, z in zip(x_mm, y_mm, z_mm, strict=True):
         model.step(float(x), float(y), float(z))
-    return len(moves) / (time.perf_counter() - start)
+    return len(moves) / (time.perf_counter() - start), len(moves) / (time.process_time() - start_cpu)
 
 
 def main() -> None:
@@ -112,8 +115,17 @@ def main() -> None:
         f" {args.episodes_b256} episodes x {STEPS} steps x 256 boxes; volume drift"
         f" {drift_b256:.1e}; unconverged settlings {stuck_b256})"
     )
-    rate_ref = time_reference(config, random_moves(rng, 1, config))
-    print(f"reference 60x30: {rate_ref:10.1f} steps/s      (1 episode x {STEPS} steps, 1 box)")
+    rate_ref, cpu_ref = time_reference(config, random_moves(rng, 1, config))
+    print(
+        f"reference 60x30: {rate_ref:10.1f} steps/s      ({cpu_ref:.1f} per CPU-second;"
+        f" 1 episode x {STEPS} steps, 1 box)"
+    )
+    print(
+        f"per CPU-second: ratio_b1={cpu_b1 / cpu_ref:.1f} ratio_b256={cpu_b256 / cpu_ref:.1f}"
+        " (insensitive to other processes on the cores)"
+    )
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end")
     print(f"ratio_b1={rate_b1 / rate_ref:.1f} ratio_b256={rate_b256 / rate_ref:.1f}")
 
 

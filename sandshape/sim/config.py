@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -15,6 +16,9 @@ MAX_RELAX_ITER = 10**9
 # sizes: far enough that a clipped tool never touches the sand, near enough that a sweep from
 # one end of the workspace to the other takes a bounded number of sub-steps.
 WORKSPACE_MARGIN_BOXES = 1.0
+# Most sub-cells per cell and axis (a 1 cm grid on 0.5 mm sub-cells): beyond this the memory and
+# time of the sub-cell grid grow out of proportion to what a height map can resolve.
+MAX_SUBDIVISION = 20
 # Default settling tolerance, as an angle above the start angle [deg], and the looser one
 # between the sub-steps of a move (see ``SandConfig.transient_slope_tol``).
 SETTLE_TOL_DEG = 0.1
@@ -68,7 +72,12 @@ class SandConfig:
         (``SandSim.unconverged()``), never hidden.
     sweep_step : float or None
         Longest sub-step of a swept tool move [m], at most half a cell; ``None`` (default) is
-        half a cell, or half the tool's smaller side if that is shorter.
+        half a (sub-)cell, or half the tool's smaller side if that is shorter.
+    sub_cell_size : float or None
+        Edge [m] of the finer cells the simulator computes on (default 2.5 mm): every cell of
+        the grid is split into ``subdivision x subdivision`` sub-cells no larger than this,
+        and ``SandSim.heights`` is their mean over each cell, so the result of an action does
+        not depend on where the tool sits inside a cell. ``None`` computes on the grid itself.
 
     Raises
     ------
@@ -88,6 +97,7 @@ class SandConfig:
     relax_tol: float | None = None
     relax_max_iter: int = 2000
     sweep_step: float | None = None
+    sub_cell_size: float | None = 0.0025
 
     def __post_init__(self) -> None:
         for ok, message in self._checks():
@@ -164,6 +174,49 @@ class SandConfig:
             or (_is_real(self.sweep_step) and 0 < self.sweep_step <= self.cell_size / 2),
             f"sweep_step must be None (half a cell) or lie in (0, cell_size / 2], and you set"
             f" sweep_step={self.sweep_step!r} with cell_size={self.cell_size!r}",
+        )
+        yield (
+            self.sub_cell_size is None
+            or (_is_real(self.sub_cell_size) and 0 < self.sub_cell_size < math.inf),
+            f"sub_cell_size must be None or a positive length in metres, got"
+            f" {self.sub_cell_size!r}",
+        )
+        yield (
+            self.subdivision <= MAX_SUBDIVISION,
+            f"sub_cell_size={self.sub_cell_size!r} splits each {self.cell_size} m cell into"
+            f" {self.subdivision} x {self.subdivision} sub-cells; at most {MAX_SUBDIVISION} per"
+            " side are allowed (raise sub_cell_size)",
+        )
+
+    @property
+    def subdivision(self) -> int:
+        """Sub-cells per cell along each axis (1 when ``sub_cell_size`` is None or larger
+        than a cell)."""
+        if self.sub_cell_size is None:
+            return 1
+        return max(1, math.ceil(self.cell_size / self.sub_cell_size - 1e-9))
+
+    def computing_grid(self) -> SandConfig:
+        """The configuration of the sub-cell grid the simulator computes on.
+
+        Same box, sand and tool on ``subdivision`` times as many cells per axis; its own
+        ``sub_cell_size`` is None. ``relax_tol`` carries over; ``relax_max_iter`` is multiplied
+        by ``subdivision`` (a slope spans that many more sub-cells). The simulator sweeps the
+        tool in this grid's sub-steps of ``sub_step`` of the cell grid (half a cell by
+        default): a sub-step shorter than the tool never skips sand, and the cut is area-exact
+        for any sub-step.
+        """
+        n = self.subdivision
+        if n == 1 and self.sub_cell_size is None:
+            return self
+        rows, cols = self.grid_shape
+        return dataclasses.replace(
+            self,
+            grid_shape=(int(rows) * n, int(cols) * n),
+            cell_size=self.cell_size / n,
+            sweep_step=None,
+            relax_max_iter=min(int(self.relax_max_iter) * n, MAX_RELAX_ITER),
+            sub_cell_size=None,
         )
 
     @property

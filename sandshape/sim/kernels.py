@@ -98,7 +98,67 @@ def _flow(excess, gives, takes):
     lands exactly on its limit in one sweep; shared cells move less, so no pair overshoots and
     no cell gives more than its largest excess (less than its height).
     """
-    return excess / (1.0 + max(gives, takes))
+    return excess / (2.0 * max(gives, takes))
+
+
+@_compile(inline="always")
+def _quad_free(obstacle, i, j):
+    """Whether no cell of the 2 x 2 quad with top-left cell ``(i, j)`` is an obstacle."""
+    return not (
+        obstacle[i, j] or obstacle[i, j + 1] or obstacle[i + 1, j] or obstacle[i + 1, j + 1]
+    )
+
+
+@_compile(inline="always")
+def _quad_gradient(h, i, j):
+    """Bilinear gradient ``(gx, gy)`` of the quad with top-left cell ``(i, j)`` [m per cell]."""
+    gx = 0.5 * (h[i, j + 1] + h[i + 1, j + 1] - h[i, j] - h[i + 1, j])
+    gy = 0.5 * (h[i + 1, j] + h[i + 1, j + 1] - h[i, j] - h[i, j + 1])
+    return gx, gy
+
+
+@_compile(inline="always")
+def _quad_flow(h, down, up, delta, i, j, limit, stop):
+    """Flatten an unstable quad's plane part to the stop slope (adds to ``delta``).
+
+    The quad's heights are a plane (gradient ``g``, exact for any planar surface, in any
+    direction) plus a residue; when ``|g|`` exceeds ``limit`` the plane part is scaled by
+    ``stop / |g|``, so a lone quad lands exactly on the angle of repose. The four corrections
+    sum to zero (volume is conserved) and are shared like ``_flow``: divided by the largest
+    number of unstable pairs and quads any of the four cells takes part in, and never more
+    than a losing cell holds.
+    """
+    gx, gy = _quad_gradient(h, i, j)
+    g2 = gx * gx + gy * gy
+    if g2 <= limit * limit:
+        return
+    g = math.sqrt(g2)
+    f = 1.0 - stop / g
+    # plane part of each corner: (gx * dx + gy * dy), corners at dx, dy = -+1/2
+    p00 = -0.5 * (gx + gy)
+    p01 = 0.5 * (gx - gy)
+    p10 = -p01
+    p11 = -p00
+    # a corner above the mean plane loses f * p; never more than its sand
+    if p00 > 0.0:
+        f = min(f, h[i, j] / p00)
+    if p01 > 0.0:
+        f = min(f, h[i, j + 1] / p01)
+    if p10 > 0.0:
+        f = min(f, h[i + 1, j] / p10)
+    if p11 > 0.0:
+        f = min(f, h[i + 1, j + 1] / p11)
+    load = max(
+        max(down[i, j], up[i, j]),
+        max(down[i, j + 1], up[i, j + 1]),
+        max(down[i + 1, j], up[i + 1, j]),
+        max(down[i + 1, j + 1], up[i + 1, j + 1]),
+    )
+    f /= load
+    delta[i, j] -= f * p00
+    delta[i, j + 1] -= f * p01
+    delta[i + 1, j] -= f * p10
+    delta[i + 1, j + 1] -= f * p11
 
 
 @_compile()
@@ -182,6 +242,22 @@ def relax_region(
                     nr1 = max(nr1, k)
                     nc0 = min(nc0, j, m)
                     nc1 = max(nc1, j, m)
+                if i + 1 < r1 and j + 1 < c1 and _quad_free(obstacle, i, j):
+                    gx, gy = _quad_gradient(h, i, j)
+                    if gx * gx + gy * gy > lim_orth * lim_orth:
+                        # every cell of an unstable quad both gives and takes
+                        down[i, j] += 1
+                        up[i, j] += 1
+                        down[i, j + 1] += 1
+                        up[i, j + 1] += 1
+                        down[i + 1, j] += 1
+                        up[i + 1, j] += 1
+                        down[i + 1, j + 1] += 1
+                        up[i + 1, j + 1] += 1
+                        nr0 = min(nr0, i)
+                        nr1 = max(nr1, i + 1)
+                        nc0 = min(nc0, j)
+                        nc1 = max(nc1, j + 1)
         if nr1 < 0:
             return sweeps, er0, er1, ec0, ec1
         if sweeps >= max_iter:
@@ -215,6 +291,8 @@ def relax_region(
                         f = _flow(-d - stop, down[k, m], up[i, j])
                         delta[k, m] -= f
                         delta[i, j] += f
+                if i + 1 <= nr1 and j + 1 <= nc1 and _quad_free(obstacle, i, j):
+                    _quad_flow(h, down, up, delta, i, j, start_orth + tol, stop_orth)
         # pass 3: apply, clear the scratch
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
@@ -465,14 +543,35 @@ def _hold(hb, ob, x, y, z, i0, i1, j0, j1):
 
 
 @_compile()
+def coarsen(h, hc, n, r0, r1, c0, c1):
+    """Set the cells ``[r0, r1) x [c0, c1)`` of ``hc`` to the mean of their ``n x n``
+    sub-cells in ``h``.
+
+    Summed as deviations from the first sub-cell, so a cell of equal sub-cells reports their
+    height exactly (an untouched bed stays at ``h0`` to the last bit).
+    """
+    scale = 1.0 / (n * n)
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            first = h[i * n, j * n]
+            total = 0.0
+            for k in range(i * n, (i + 1) * n):
+                for m in range(j * n, (j + 1) * n):
+                    total += h[k, m] - first
+            hc[i, j] = first + total * scale
+
+
+@_compile()
 def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, unconverged,
-             compacted, displaced, b, params):  # fmt: skip
+             compacted, displaced, b, params, hc, fpc):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
+    ``h``, ``obstacle``, the scratch and ``fp`` live on the sub-cell grid; ``hc`` (B, H, W) and
+    ``fpc`` are the cell grid's heights (sub-cell means) and footprint, updated at the end.
     ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
-    max_iter, sub_step, wedge, rim_fraction, loose_tol). Writes the volume cut to
-    ``displaced[b]``; returns the number of covered cells the tool touches at the end (0: not
-    in sand).
+    max_iter, sub_step, wedge, rim_fraction, loose_tol, subdivision), lengths of the sub-cell
+    grid. Writes the volume cut to ``displaced[b]``; returns the number of covered sub-cells
+    the tool touches at the end (0: not in sand).
     """
     size_x = params[0]
     size_y = params[1]
@@ -648,6 +747,15 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     fp[b, 1] = q1
     fp[b, 2] = p0
     fp[b, 3] = p1
+    n = int(params[13])
+    coarse_rows = rows // n
+    coarse_cols = cols // n
+    coarsen(hb, hc[b], n, 0, coarse_rows, 0, coarse_cols)
+    i0, i1, j0, j1 = mask_rect(tx, ty, size_x, size_y, cell * n, coarse_rows, coarse_cols)
+    fpc[b, 0] = i0
+    fpc[b, 1] = i1
+    fpc[b, 2] = j0
+    fpc[b, 3] = j1
     pos[b, 0] = tx
     pos[b, 1] = ty
     pos[b, 2] = tz
@@ -663,21 +771,23 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
 # SandSim picks one by batch size (PARALLEL_MIN_BATCH).
 @_compile()
 def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                unconverged, compacted, displaced, params):  # fmt: skip
+                unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, one after the other (lowest overhead for small batches)."""
     for b in range(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params, hc,
+                              fpc)  # fmt: skip
 
 
 @_compile(parallel=True)
 def step_parallel(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                  unconverged, compacted, displaced, params):  # fmt: skip
+                  unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, boxes spread over the CPU threads (independent, so bitwise
     the same result as ``step_serial``)."""
     for b in prange(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params, hc,
+                              fpc)  # fmt: skip
 
 
 def empty_footprints(batch_size: int) -> np.ndarray:

@@ -51,23 +51,47 @@ def stroke(
     direction: tuple[float, float] = (1.0, 0.0),
     length: float = 0.16,
     step: float = 0.04,
+    offset: tuple[float, float] = (0.0, 0.0),
 ) -> Trench:
     """Press ``depth`` into the bed, plough ``length`` along ``direction`` through the box centre
-    in moves of ``step``, lift out; measure the trench."""
-    width, _ = config.box_size
-    u = np.asarray(direction, dtype=float)
-    u /= np.linalg.norm(u)
-    centre = np.array(config.box_size) / 2
-    start = centre - u * length / 2
+    (shifted by ``offset`` [m]) in moves of ``step``, lift out; measure the trench."""
+    return strokes(config, depth, np.array([direction]), np.array([offset]), length, step)[0]
+
+
+def strokes(
+    config: SandConfig,
+    depth: float,
+    directions: np.ndarray,
+    offsets: np.ndarray,
+    length: float = 0.16,
+    step: float = 0.04,
+) -> list[Trench]:
+    """``stroke`` for ``K`` directions ``(K, 2)`` and centre offsets ``(K, 2)`` [m] at once (one
+    box each, one batched simulator)."""
+    u = np.asarray(directions, dtype=float)
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    centres = np.array(config.box_size)[None] / 2 + np.asarray(offsets, dtype=float)
+    count = len(u)
+    start = centres - u * length / 2
     z = config.h0 - depth
-    sim = SandSim(config, 1)
-    sim.step(np.array([[*start, config.h0 + 0.02]]))
-    sim.step(np.array([[*start, z]]))
+
+    def at(xy: np.ndarray, height: float) -> np.ndarray:
+        return np.column_stack([xy, np.full(count, height)])
+
+    sim = SandSim(config, count)
+    sim.step(at(start, config.h0 + 0.02))
+    sim.step(at(start, z))
     moves = int(round(length / step))
     for k in range(1, moves + 1):
-        sim.step(np.array([[*(start + u * length * k / moves), z]]))
-    sim.step(np.array([[*(start + u * length), config.h0 + 0.05]]))
-    heights = sim.heights[0].copy()
+        sim.step(at(start + u * length * k / moves, z))
+    sim.step(at(start + u * length, config.h0 + 0.05))
+    return [_trench(sim.heights[b].copy(), config, centres[b], u[b], length) for b in range(count)]
+
+
+def _trench(
+    heights: np.ndarray, config: SandConfig, centre: np.ndarray, u: np.ndarray, length: float
+) -> Trench:
+    """The measures of the trench of a stroke of ``length`` along ``u`` centred at ``centre``."""
     c = config.cell_size
     ys, xs = (np.indices(heights.shape) + 0.5) * c
     along = (xs - centre[0]) * u[0] + (ys - centre[1]) * u[1]
@@ -82,3 +106,17 @@ def stroke(
         berm=float(np.clip(heights - config.h0, 0, None)[beyond].sum() * c * c),
         removed=float(np.clip(config.h0 - heights, 0, None).sum() * c * c),
     )
+
+
+def presses(config: SandConfig, depths: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Press the tool ``depths`` (K,) [m] into the bed at the box centre shifted by ``offsets``
+    (K, 2) [m] and lift it out; ``(2, K, H, W)`` heights while pressed and after lifting."""
+    depths = np.asarray(depths, dtype=float)
+    xy = np.array(config.box_size)[None] / 2 + np.asarray(offsets, dtype=float)
+    sim = SandSim(config, len(depths))
+    above = np.full(len(depths), config.h0 + 0.02)
+    sim.step(np.column_stack([xy, above]))
+    sim.step(np.column_stack([xy, config.h0 - depths]))
+    pressed = sim.heights.copy()
+    sim.step(np.column_stack([xy, above + 0.03]))
+    return np.stack([pressed, sim.heights.copy()])

@@ -17,8 +17,9 @@ from sandshape.sim.state import SimState
 PARALLEL_MIN_BATCH = 128
 
 
-def kernel_params(config: SandConfig) -> np.ndarray:
-    """The kernels' parameter vector of ``config`` (see ``kernels.step_one``)."""
+def kernel_params(config: SandConfig, subdivision: int = 1) -> np.ndarray:
+    """The kernels' parameter vector of the grid of ``config`` (see ``kernels.step_one``);
+    ``subdivision``: sub-cells per cell of the grid the simulator reports."""
     start, stop = config.start_slope, config.repose_slope
     c = config.cell_size
     root2 = np.sqrt(2.0)
@@ -37,6 +38,7 @@ def kernel_params(config: SandConfig) -> np.ndarray:
             config.wedge_factor,
             config.press_rim_fraction,
             config.cell_size * config.transient_slope_tol,
+            subdivision,
         ],
         dtype=np.float64,
     )
@@ -51,6 +53,21 @@ def validate_heights(heights: np.ndarray, config: SandConfig) -> None:
             f"heights must lie in [0, max_height = {config.max_height}] m, got "
             f"[{heights.min():.4g}, {heights.max():.4g}] m"
         )
+
+
+def refine(heights: np.ndarray, n: int) -> np.ndarray:
+    """``(N, H n, W n)`` sub-cell heights: every cell of ``heights`` (N, H, W) split into ``n x n``
+    sub-cells of its height (its mean is exactly the given height; a slope steeper at the
+    sub-cell scale, a staircase, settles at the next step)."""
+    return np.ascontiguousarray(np.repeat(np.repeat(heights, n, axis=1), n, axis=2))
+
+
+def coarsen(fine: np.ndarray, n: int) -> np.ndarray:
+    """``(N, H, W)`` means of the ``n x n`` sub-cells of ``fine`` (N, H n, W n)."""
+    if n == 1:
+        return np.array(fine, dtype=np.float64)
+    count, rows, cols = fine.shape
+    return fine.reshape(count, rows // n, n, cols // n, n).mean(axis=(2, 4))
 
 
 class SandSim:
@@ -103,23 +120,29 @@ class SandSim:
             raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
         self._config = config
         self._batch_size = int(batch_size)
+        self._n = config.subdivision
+        grid = config.computing_grid()
         rows, cols = config.grid_shape
         shape = (self._batch_size, int(rows), int(cols))
+        fine = (self._batch_size, *grid.grid_shape)
         self._heights = np.full(shape, config.h0, dtype=np.float64)
-        self._obstacle = np.zeros(shape, dtype=np.bool_)
+        self._fine = np.full(fine, config.h0, dtype=np.float64)
+        self._obstacle = np.zeros(fine, dtype=np.bool_)
         # scratch of the relaxation kernel, zero between calls
-        self._down = np.zeros(shape, dtype=np.int32)
-        self._up = np.zeros(shape, dtype=np.int32)
-        self._delta = np.zeros(shape, dtype=np.float64)
+        self._down = np.zeros(fine, dtype=np.int32)
+        self._up = np.zeros(fine, dtype=np.int32)
+        self._delta = np.zeros(fine, dtype=np.float64)
         self._pos = np.full((self._batch_size, 3), np.nan)
         self._footprints = kernels.empty_footprints(self._batch_size)
+        self._sub_footprints = kernels.empty_footprints(self._batch_size)
         self._placed = np.zeros(self._batch_size, dtype=np.bool_)
         self._full_relax = np.zeros(self._batch_size, dtype=np.bool_)
         self._touched = np.zeros(self._batch_size, dtype=np.int64)
         self._unconverged = np.zeros(self._batch_size, dtype=np.int64)
         self._compacted = np.zeros(self._batch_size, dtype=np.float64)
         self._displaced = np.zeros(self._batch_size, dtype=np.float64)
-        self._kernel_params = kernel_params(config)
+        self._kernel_params = kernel_params(grid, self._n)
+        self._kernel_params[9] = config.sub_step  # the cell grid's sub-steps (see computing_grid)
         low, high = config.workspace
         self._low, self._high = np.array(low), np.array(high)
         self._kernel = (
@@ -230,11 +253,20 @@ class SandSim:
                 )
         for name, target in self._state_arrays().items():
             np.copyto(target, getattr(state, name))
+        # heights replaced in the snapshot (dataclasses.replace(state, heights=...)): the
+        # sub-cells of the boxes that differ are refined from them and settle at the next step
+        changed = ~np.isclose(coarsen(self._fine, self._n), self._heights, rtol=0.0, atol=1e-12)
+        changed = changed.any(axis=(1, 2))
+        if changed.any():
+            self._fine[changed] = refine(self._heights[changed], self._n)
+            self._full_relax[changed] = True
 
     def _state_arrays(self) -> dict[str, np.ndarray]:
         """The arrays that make up the state, by ``SimState`` field name."""
         return {
             "heights": self._heights,
+            "sub_heights": self._fine,
+            "sub_footprint": self._sub_footprints,
             "tool_pos": self._pos,
             "obstacle": self._obstacle,
             "footprint": self._footprints,
@@ -280,6 +312,7 @@ class SandSim:
         rows, cols = self._config.grid_shape
         if heights is None:
             self._heights[index] = self._config.h0
+            self._fine[index] = self._config.h0
             self._full_relax[index] = False  # a flat bed is stable
         else:
             given = np.asarray(heights, dtype=np.float64)
@@ -289,11 +322,14 @@ class SandSim:
                     f" got {given.shape}"
                 )
             validate_heights(given, self._config)
+            given = np.broadcast_to(given, (index.size, rows, cols))
+            self._fine[index] = refine(given, self._n)
             self._heights[index] = given
             self._full_relax[index] = True
         self._obstacle[index] = False
         self._pos[index] = np.nan
         self._footprints[index] = 0
+        self._sub_footprints[index] = 0
         self._placed[index] = False
         self._touched[index] = 0
         self._unconverged[index] = 0
@@ -317,14 +353,14 @@ class SandSim:
             raise ConfigError("tool_pos must be finite")
         target = np.clip(target, self._low, self._high)
         self._kernel(
-            self._heights,
+            self._fine,
             self._obstacle,
             self._down,
             self._up,
             self._delta,
             self._pos,
             target,
-            self._footprints,
+            self._sub_footprints,
             self._placed,
             self._full_relax,
             self._touched,
@@ -332,6 +368,8 @@ class SandSim:
             self._compacted,
             self._displaced,
             self._kernel_params,
+            self._heights,
+            self._footprints,
         )
 
     def unconverged(self) -> np.ndarray:
@@ -354,7 +392,7 @@ class SandSim:
 
     def volume(self) -> np.ndarray:
         """``(B,)`` sand volume of each box [m^3]."""
-        return self._heights.sum(axis=(1, 2)) * self._config.cell_size**2
+        return self._fine.sum(axis=(1, 2)) * (self._config.cell_size / self._n) ** 2
 
     def __repr__(self) -> str:
         return f"SandSim(batch_size={self._batch_size}, config={self._config!r})"

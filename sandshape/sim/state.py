@@ -23,12 +23,18 @@ class SimState:
     ----------
     heights : (B, H, W) float64
         Sand heights above the floor [m].
+    sub_heights : (B, H n, W n) float64
+        Heights of the ``n x n`` sub-cells of every cell [m] (``SandConfig.subdivision``);
+        ``heights`` is their mean. A snapshot whose ``heights`` were replaced
+        (``dataclasses.replace``) restores sub-cells refined from the new heights.
+    sub_footprint : (B, 4) int64
+        Sub-cell rectangle ``(i0, i1, j0, j1)`` the tool acted on last.
     tool_pos : (B, 3) float64
         Tool bottom centres [m]; NaN rows for boxes whose tool is not placed yet.
-    obstacle : (B, H, W) bool
-        Cells held by the tool (they take part in no settling).
+    obstacle : (B, H n, W n) bool
+        Sub-cells held by the tool (they take part in no settling).
     footprint : (B, 4) int64
-        Cell rectangle ``(i0, i1, j0, j1)`` the tool acted on last.
+        Cell rectangle ``(i0, i1, j0, j1)`` of the tool mask (``SandSim.tool_mask``).
     placed : (B,) bool
         Whether the tool has been placed since the last reset.
     pending_relax : (B,) bool
@@ -46,6 +52,8 @@ class SimState:
     """
 
     heights: np.ndarray
+    sub_heights: np.ndarray
+    sub_footprint: np.ndarray
     tool_pos: np.ndarray
     obstacle: np.ndarray
     footprint: np.ndarray

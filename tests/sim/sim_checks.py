@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sandshape.sim import SandConfig
+from sandshape.sim import SandConfig, SandSim
 from sandshape.sim.trajectories import random_tool_walk
 
 
@@ -30,6 +30,14 @@ def slope_excess(
         if diff.size:
             worst = max(worst, float(diff.max() - limit))
     return max(worst, 0.0)
+
+
+def sub_slope_excess(sim: SandSim, box: int = 0) -> float:
+    """``slope_excess`` of box ``box`` on the sub-cell grid the simulator computes on, over the
+    sub-cells the tool does not hold (cells partly under the tool may be cut steeper)."""
+    state = sim.get_state()
+    grid = sim.config.computing_grid()
+    return slope_excess(state.sub_heights[box], grid, state.obstacle[box])
 
 
 def random_walk(rng: np.random.Generator, batch: int, steps: int, config: SandConfig) -> np.ndarray:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_checks import random_walk, slope_excess
+from sim_checks import random_walk, slope_excess, sub_slope_excess
 
 from sandshape.errors import ConfigError
 from sandshape.sim import SandConfig, SandSim
@@ -28,9 +28,10 @@ def test_random_trajectories_conserve_volume_stay_positive_and_stable(seed, conf
             sim.step(pos)
             heights = sim.heights
             assert heights.min() >= 0.0
-            mask = sim.tool_mask()
+            grid = config.computing_grid()
             for b in range(batch):
-                assert slope_excess(heights[b], config, mask[b]) <= config.settle_tol + 1e-12
+                # settled on the sub-cells the tool leaves free
+                assert sub_slope_excess(sim, b) <= grid.settle_tol + 1e-12
     drift = np.abs(sim.volume() - volume0) / volume0
     assert drift.max() <= 1e-9
     assert np.abs(sim.heights - config.h0).max() > 0.01  # the tool really shaped the sand

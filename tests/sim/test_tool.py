@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from sim_checks import slope_excess
+from sim_checks import slope_excess, sub_slope_excess
 
 from sandshape.sim import SandConfig, SandSim, coverage
 
@@ -115,7 +115,7 @@ def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
     front = at_end[14:18, 23:26]
     assert front.max() > CONFIG.h0 + 0.005
     # walls beside the tool behind it already collapsed to the repose angle
-    assert slope_excess(at_end, CONFIG, sim.tool_mask()[0]) <= TOL
+    assert sub_slope_excess(sim) <= CONFIG.computing_grid().settle_tol + 1e-12
     sim.step(np.array([[0.22, 0.16, 0.12]]))  # lift out
     heights = sim.heights[0]
     assert not sim.in_sand()[0]
