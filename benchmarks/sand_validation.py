@@ -40,6 +40,7 @@ THETA = 30.0  # deg
 COARSE, FINE = 0.01, 0.0025  # m
 BOX = 0.32  # m
 PRESS_DEPTHS_MM = (2, 3, 5, 7, 10, 15, 20, 25, 30)
+SUB_CELL: dict = {}  # SandConfig overrides of every run (--sub-cell-size)
 
 
 class Table:
@@ -127,7 +128,7 @@ def stroke_checks(table: Table, rng: np.random.Generator, count: int, ax) -> dic
             u = np.tile([math.cos(math.radians(theta)), math.sin(math.radians(theta))], (count, 1))
             results = {}
             for cell in (COARSE, FINE):
-                trenches = strokes(box(cell, BOX), depth_mm / 1000, u, offsets)
+                trenches = strokes(box(cell, BOX, **SUB_CELL), depth_mm / 1000, u, offsets)
                 results[cell] = (
                     np.array([t.removed for t in trenches]) * 1e6,
                     np.array([t.mean_depth for t in trenches]) * 1000,
@@ -146,7 +147,8 @@ def stroke_checks(table: Table, rng: np.random.Generator, count: int, ax) -> dic
                 gap = c_vals.mean() / f_vals.mean() - 1
                 table.add(
                     f"{name}: {what}, 1 cm vs 2.5 mm", "within 10 %",
-                    f"{c_vals.mean():.2f} {unit}", f"{f_vals.mean():.2f} {unit} ({100 * gap:+.1f} %)",
+                    f"{c_vals.mean():.2f} {unit}",
+                    f"{f_vals.mean():.2f} {unit} ({100 * gap:+.1f} %)",
                     abs(gap) <= 0.10,
                 )  # fmt: skip
             if theta == 0.0:
@@ -174,7 +176,7 @@ def press_checks(table: Table, rng: np.random.Generator, count: int, ax) -> None
         offsets, _ = offsets_and_angle(rng, count)
         results = {}
         for cell in (COARSE, FINE):
-            config = box(cell, BOX)
+            config = box(cell, BOX, **SUB_CELL)
             lifted = presses(config, np.full(count, depth_mm / 1000), offsets)[1]
             centre = np.array(config.box_size) / 2
             results[cell] = np.array(
@@ -202,7 +204,7 @@ def press_checks(table: Table, rng: np.random.Generator, count: int, ax) -> None
     depths = np.array(PRESS_DEPTHS_MM) / 1000
     curves = {}
     for cell in (COARSE, FINE):
-        config = box(cell, BOX)
+        config = box(cell, BOX, **SUB_CELL)
         centre = np.array(config.box_size) / 2
         lifted = presses(config, np.repeat(depths, count), np.tile(offsets, (len(depths), 1)))[1]
         pits = np.array(
@@ -233,7 +235,7 @@ def berm_checks(table: Table, kept: dict, ax) -> None:
     t = math.tan(math.radians(THETA))
     for depth_mm in (10,):
         for cell, style in ((COARSE, "o"), (FINE, "-")):
-            config = box(cell, BOX)
+            config = box(cell, BOX, **SUB_CELL)
             trench = kept[(depth_mm, "along x", cell)][0]
             h = trench.heights - config.h0
             centre = np.array(config.box_size) / 2
@@ -275,7 +277,7 @@ def slope_checks(table: Table, ax) -> None:
     """Planes tilted at 33 deg in eight orientations, settled by SandSim on 1 cm cells."""
     n = 30
     config = SandConfig(grid_shape=(n, n), cell_size=COARSE, h0=0.0, max_height=0.5,
-                        relax_max_iter=100_000)  # fmt: skip
+                        relax_max_iter=100_000, **SUB_CELL)  # fmt: skip
     phis = np.linspace(0.0, 45.0, 8)
     y, x = (np.indices((n, n)) + 0.5) * COARSE - n * COARSE / 2
     planes = []
@@ -308,7 +310,7 @@ def slope_checks(table: Table, ax) -> None:
 
 def mass_checks(table: Table, rng: np.random.Generator) -> None:
     """Volume and floor over random tool walks (the tool may dig to the floor)."""
-    config = SandConfig()
+    config = SandConfig(**SUB_CELL)
     batch, steps = 16, 60
     sim = SandSim(config, batch)
     volume0 = sim.volume()
@@ -331,7 +333,13 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("docs/sand_validation.png"))
     parser.add_argument("--offsets", type=int, default=8, help="random offsets per case")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--sub-cell-size", type=float, default=None,
+        help="sub_cell_size [m] of the 1 cm runs (0: none; default: SandConfig's)",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.sub_cell_size is not None:
+        SUB_CELL["sub_cell_size"] = args.sub_cell_size or None
     rng = np.random.default_rng(args.seed)
     table = Table()
     fig, axes = plt.subplots(2, 2, figsize=(13, 9))

@@ -8,7 +8,8 @@ moves through the paper's released sand model (re-implemented in NumPy in
 process. JIT compilation is excluded (a warm-up episode runs first). Timings are wall-clock;
 the machine's load average is printed with them.
 
-Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]``.
+Usage: ``python benchmarks/sim_throughput.py [--episodes-b1 N] [--episodes-b256 N] [--seed S]
+[--sub-cell-size M]``.
 The last line is ``ratio_b1=<x> ratio_b256=<y>``: sandshape env steps per second (one batched
 step of B boxes counts as B steps) over the reference model's steps per second; the line before
 it gives the same ratios per CPU-second of each (all threads of this process), which other
@@ -87,7 +88,8 @@ def time_reference(config: SandConfig, moves: np.ndarray) -> tuple[float, float]
     start, start_cpu = time.perf_counter(), time.process_time()
     for x, y, z in zip(x_mm, y_mm, z_mm, strict=True):
         model.step(float(x), float(y), float(z))
-    return len(moves) / (time.perf_counter() - start), len(moves) / (time.process_time() - start_cpu)
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    return len(moves) / wall, len(moves) / cpu
 
 
 def main() -> None:
@@ -95,8 +97,11 @@ def main() -> None:
     parser.add_argument("--episodes-b1", type=int, default=100)
     parser.add_argument("--episodes-b256", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--sub-cell-size", type=float, default=None, help="SandConfig.sub_cell_size [m]"
+    )
     args = parser.parse_args()
-    config = SandConfig()
+    config = SandConfig(sub_cell_size=args.sub_cell_size)
     rng = np.random.default_rng(args.seed)
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")

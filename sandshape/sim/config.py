@@ -74,10 +74,12 @@ class SandConfig:
         Longest sub-step of a swept tool move [m], at most half a cell; ``None`` (default) is
         half a (sub-)cell, or half the tool's smaller side if that is shorter.
     sub_cell_size : float or None
-        Edge [m] of the finer cells the simulator computes on (default 2.5 mm): every cell of
-        the grid is split into ``subdivision x subdivision`` sub-cells no larger than this,
-        and ``SandSim.heights`` is their mean over each cell, so the result of an action does
-        not depend on where the tool sits inside a cell. ``None`` computes on the grid itself.
+        Edge [m] of the finer cells the simulator computes on: every cell of the grid is split
+        into ``subdivision x subdivision`` sub-cells no larger than this, and
+        ``SandSim.heights`` is their mean over each cell, so the result of an action does not
+        depend on where the tool sits inside a cell (0.0025 makes a 1 cm grid behave as a
+        2.5 mm one, at the cost of a 2.5 mm grid's time). ``None`` (default) computes on the
+        grid itself.
 
     Raises
     ------
@@ -97,7 +99,7 @@ class SandConfig:
     relax_tol: float | None = None
     relax_max_iter: int = 2000
     sweep_step: float | None = None
-    sub_cell_size: float | None = 0.0025
+    sub_cell_size: float | None = None
 
     def __post_init__(self) -> None:
         for ok, message in self._checks():

@@ -9,11 +9,19 @@ A pair of neighbouring cells is unstable when its height difference exceeds its 
 (``c * tan(theta_start)`` for 4-neighbours, ``sqrt(2)`` times that for diagonals) plus a
 tolerance; it then sheds sand until it reaches its stop limit (the same with the angle of
 repose). Every sweep moves sand synchronously (Jacobi) from the higher to the lower cell of
-each unstable pair, each pair moving ``excess / (1 + max(gives, takes))`` (``_flow``): a lone
+each unstable pair, each pair moving ``excess / (2 max(gives, takes))`` (``_flow``): a lone
 pair lands exactly on its limit, a cell in several pairs never gives more than its largest
 excess. Flows approach the limit from above and never overshoot it, so sand settles *at* the
 angle of repose. Every transfer is antisymmetric, so volume is conserved to float rounding,
 and no height becomes negative.
+
+Pairs alone are anisotropic: a plane between the axes and the diagonals stands up to 2 deg
+steeper than the angle of repose (no pair lies along its gradient). Every 2 x 2 quad of cells is
+therefore checked too, on the magnitude of its bilinear gradient (exact for a plane of any
+orientation): an unstable quad has its plane part scaled down to the stop slope
+(``_quad_flow``), so slopes in every direction settle at the angle of repose. Each of the
+unstable pairs and quads a cell belongs to moves at most its share of its excess (``_flow``,
+the gives and takes counting quads too), so no slope is flattened below the angle.
 
 Only a rectangle is swept: the bounding box of the cells that changed in the previous sweep,
 grown by one cell. A pair can only turn unstable when one of its cells changes, so outside that

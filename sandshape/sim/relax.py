@@ -20,7 +20,8 @@ def relax(
     """Let sand flow until no neighbour slope exceeds the angle of repose.
 
     Unstable pairs (4-neighbours steeper than ``c * tan(theta)``, diagonals steeper than
-    ``sqrt(2) * c * tan(theta)``, beyond ``config.relax_tol``; ``theta`` the start angle) shed
+    ``sqrt(2) * c * tan(theta)``, beyond ``config.relax_tol``; ``theta`` the start angle) and
+    unstable 2 x 2 quads (bilinear gradient steeper than ``tan(theta)``, in any direction) shed
     sand until they lie at the angle of repose, over at most ``config.relax_max_iter`` sweeps
     (a ``ConvergenceWarning`` says when the cap stopped an unsettled map). Volume is conserved
     to float rounding, no height becomes negative, and the box walls are closed.

@@ -77,6 +77,11 @@ class SandSim:
     positions are the bottom centre of the end-effector in box coordinates (metres; x, y from
     the box corner, z above the floor).
 
+    With ``config.sub_cell_size`` set (0.0025: 4 x 4 sub-cells per 1 cm cell) the simulator
+    computes on sub-cells and reports ``heights`` as their mean over each cell, so where the
+    tool sits inside a cell does not change what an action does; ``heights``, ``tool_mask`` and
+    ``volume`` are those of the cell grid either way.
+
     Each ``step`` sweeps every tool from its previous position to the new one in sub-steps of
     at most ``config.sub_step`` (half a cell by default). At each sub-step the tool cuts the
     sand above its bottom from the area it newly covers (area-weighted, to sub-cell

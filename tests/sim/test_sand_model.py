@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sandshape.sim import ConvergenceWarning, SandConfig, SandSim, footprint_slices, relax
-from sandshape.sim.probes import box, stroke
+from sandshape.sim.probes import box, presses, stroke
 
 
 def spread(values) -> float:
@@ -57,8 +57,7 @@ def test_a_diagonal_stroke_differs_only_by_its_wider_path():
     diagonal = stroke(config, 0.025, (1, 1))
     # an axis stroke of a tool as wide across its path as the square is across the diagonal
     wide = stroke(dataclasses.replace(config, tool_size=(0.02, 0.02 * np.sqrt(2))), 0.025)
-    # (5.4 % on 2.5 mm sub-cells: the diagonal square's corner ploughs a wedge ahead)
-    assert abs(diagonal.removed / wide.removed - 1) <= 0.08
+    assert abs(diagonal.removed / wide.removed - 1) <= 0.05
     assert abs(diagonal.berm / wide.berm - 1) <= 0.15
     assert abs(diagonal.depth / wide.depth - 1) <= 0.25
 
@@ -227,3 +226,43 @@ def test_a_larger_deposition_scale_spreads_the_levees_wider():
         return float(offset[order][np.searchsorted(cumulative, 0.9)])
 
     assert reach(wide) > reach(narrow)
+
+
+@pytest.mark.parametrize("orientation_deg", [11.25, 22.5, 33.75])
+def test_slopes_between_the_axes_settle_at_the_angle_of_repose(orientation_deg):
+    # v2's 8-neighbour stencil left a plane 22.5 deg off the axes at 32.0 deg
+    n, cell = 30, 0.01
+    config = SandConfig(grid_shape=(n, n), h0=0.0, max_height=0.5, relax_max_iter=100_000)
+    y, x = (np.indices((n, n)) + 0.5) * cell - n * cell / 2
+    phi = np.radians(orientation_deg)
+    plane = np.clip(0.2 - np.tan(np.radians(33.0)) * (x * np.cos(phi) + y * np.sin(phi)), 0, None)
+    settled = relax(plane, None, config)
+    gy, gx = np.gradient(settled, cell)
+    middle = slice(n // 2 - 5, n // 2 + 5)
+    angle = np.degrees(np.arctan(np.median(np.hypot(gx, gy)[middle, middle])))
+    assert abs(angle - 30.0) <= 0.5
+    assert settled.sum() == pytest.approx(plane.sum(), rel=1e-12)
+
+
+def test_a_press_leaves_the_same_pit_at_any_sub_cell_offset():
+    # v2 on 1 cm cells: 1.8-2.2 cm^3 for a 10 mm press depending on where it sat in a cell
+    config = box(0.01, 0.16, sub_cell_size=0.0025)
+    offsets = np.random.default_rng(4).uniform(0.0, 0.01, size=(6, 2))
+    lifted = presses(config, np.full(6, 0.01), offsets)[1]
+    pits = np.clip(config.h0 - lifted, 0, None).sum(axis=(1, 2)) * config.cell_size**2
+    assert np.abs(pits / pits.mean() - 1).max() <= 0.05
+
+
+def test_heights_are_sub_cell_means_and_replaced_heights_are_refined():
+    config = SandConfig(sub_cell_size=0.0025)
+    sim = SandSim(config, 2)
+    sim.step(np.array([[0.16, 0.16, 0.08], [0.1, 0.1, 0.08]]))
+    sim.step(np.array([[0.163, 0.158, 0.05], [0.1, 0.1, 0.05]]))
+    state = sim.get_state()
+    n = config.subdivision
+    means = state.sub_heights.reshape(2, 32, n, 32, n).mean(axis=(2, 4))
+    assert np.allclose(state.heights, means, rtol=0, atol=1e-15)
+    new = np.full((2, 32, 32), 0.05)
+    sim.set_state(dataclasses.replace(state, heights=new))
+    assert np.array_equal(sim.heights, new)
+    assert sim.volume() == pytest.approx(new.sum(axis=(1, 2)) * 1e-4, rel=1e-12)
