@@ -20,8 +20,9 @@ steeper than the angle of repose (no pair lies along its gradient). Every 2 x 2 
 therefore checked too, on the magnitude of its bilinear gradient (exact for a plane of any
 orientation): an unstable quad has its plane part scaled down to the stop slope
 (``_quad_flow``), so slopes in every direction settle at the angle of repose. Each of the
-unstable pairs and quads a cell belongs to moves at most its share of its excess (``_flow``,
-the gives and takes counting quads too), so no slope is flattened below the angle.
+unstable pairs and quads a cell belongs to moves its share of its excess (``_flow``, the gives
+and takes counting a quad as two pairs), so a cliff's pair and quads together land on the
+angle, not below it.
 
 Only a rectangle is swept: the bounding box of the cells that changed in the previous sweep,
 grown by one cell. A pair can only turn unstable when one of its cells changes, so outside that
@@ -106,7 +107,7 @@ def _flow(excess, gives, takes):
     lands exactly on its limit in one sweep; shared cells move less, so no pair overshoots and
     no cell gives more than its largest excess (less than its height).
     """
-    return excess / (2.0 * max(gives, takes))
+    return excess / (1.0 + max(gives, takes))
 
 
 @_compile(inline="always")
@@ -132,9 +133,9 @@ def _quad_flow(h, down, up, delta, i, j, limit, stop):
     The quad's heights are a plane (gradient ``g``, exact for any planar surface, in any
     direction) plus a residue; when ``|g|`` exceeds ``limit`` the plane part is scaled by
     ``stop / |g|``, so a lone quad lands exactly on the angle of repose. The four corrections
-    sum to zero (volume is conserved) and are shared like ``_flow``: divided by the largest
-    number of unstable pairs and quads any of the four cells takes part in, and never more
-    than a losing cell holds.
+    sum to zero (volume is conserved) and are shared like ``_flow``: scaled by
+    ``2 / (1 + n)``, ``n`` the largest count of unstable pairs (a quad counting as two) of the
+    four cells, and never more than a losing cell holds.
     """
     gx, gy = _quad_gradient(h, i, j)
     g2 = gx * gx + gy * gy
@@ -162,7 +163,7 @@ def _quad_flow(h, down, up, delta, i, j, limit, stop):
         max(down[i + 1, j], up[i + 1, j]),
         max(down[i + 1, j + 1], up[i + 1, j + 1]),
     )
-    f /= load
+    f *= 2.0 / (1.0 + load)
     delta[i, j] -= f * p00
     delta[i, j + 1] -= f * p01
     delta[i + 1, j] -= f * p10
@@ -253,15 +254,16 @@ def relax_region(
                 if i + 1 < r1 and j + 1 < c1 and _quad_free(obstacle, i, j):
                     gx, gy = _quad_gradient(h, i, j)
                     if gx * gx + gy * gy > lim_orth * lim_orth:
-                        # every cell of an unstable quad both gives and takes
-                        down[i, j] += 1
-                        up[i, j] += 1
-                        down[i, j + 1] += 1
-                        up[i, j + 1] += 1
-                        down[i + 1, j] += 1
-                        up[i + 1, j] += 1
-                        down[i + 1, j + 1] += 1
-                        up[i + 1, j + 1] += 1
+                        # every cell of an unstable quad both gives and takes; a quad
+                        # counts as two pairs (its plane part spans two pair differences)
+                        down[i, j] += 2
+                        up[i, j] += 2
+                        down[i, j + 1] += 2
+                        up[i, j + 1] += 2
+                        down[i + 1, j] += 2
+                        up[i + 1, j] += 2
+                        down[i + 1, j + 1] += 2
+                        up[i + 1, j + 1] += 2
                         nr0 = min(nr0, i)
                         nr1 = max(nr1, i + 1)
                         nc0 = min(nc0, j)
