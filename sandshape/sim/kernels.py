@@ -173,7 +173,7 @@ def _quad_flow(h, down, up, delta, i, j, limit, stop):
 @_compile()
 def relax_region(
     h, obstacle, down, up, delta, r0, r1, c0, c1, start_orth, start_diag, stop_orth, stop_diag,
-    tol, max_iter,
+    tol, max_iter, quads,
 ):  # fmt: skip
     """Settle the sand of one box in place, starting from the rectangle ``[r0, r1) x [c0, c1)``.
 
@@ -201,6 +201,9 @@ def relax_region(
         Excess over the start limit that still counts as stable [m].
     max_iter : int
         Cap on sweeps.
+    quads : bool
+        Whether 2 x 2 quads are settled too (the isotropic criterion); without them only pairs
+        are, which is cheaper and is what the transient settlings within a move use.
 
     Returns
     -------
@@ -251,9 +254,11 @@ def relax_region(
                     nr1 = max(nr1, k)
                     nc0 = min(nc0, j, m)
                     nc1 = max(nc1, j, m)
-                if i + 1 < r1 and j + 1 < c1 and _quad_free(obstacle, i, j):
+                if quads and i + 1 < r1 and j + 1 < c1:
+                    # the gradient first: most quads are stable and leave before the obstacle
+                    # lookups
                     gx, gy = _quad_gradient(h, i, j)
-                    if gx * gx + gy * gy > lim_orth * lim_orth:
+                    if gx * gx + gy * gy > lim_orth * lim_orth and _quad_free(obstacle, i, j):
                         # every cell of an unstable quad both gives and takes; a quad
                         # counts as two pairs (its plane part spans two pair differences)
                         down[i, j] += 2
@@ -301,7 +306,7 @@ def relax_region(
                         f = _flow(-d - stop, down[k, m], up[i, j])
                         delta[k, m] -= f
                         delta[i, j] += f
-                if i + 1 <= nr1 and j + 1 <= nc1 and _quad_free(obstacle, i, j):
+                if quads and i + 1 <= nr1 and j + 1 <= nc1 and _quad_free(obstacle, i, j):
                     _quad_flow(h, down, up, delta, i, j, start_orth + tol, stop_orth)
         # pass 3: apply, clear the scratch
         for i in range(nr0, nr1 + 1):
@@ -331,7 +336,7 @@ def relax_batch(h, obstacle, limits, tol, max_iter, sweeps):
         delta = np.zeros((rows, cols), dtype=np.float64)
         sweeps[b] = relax_region(
             h[b], obstacle[b], down, up, delta, 0, rows, 0, cols,
-            limits[0], limits[1], limits[2], limits[3], tol, max_iter,
+            limits[0], limits[1], limits[2], limits[3], tol, max_iter, True,
         )[0]  # fmt: skip
 
 
@@ -732,6 +737,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
             sweeps, e0, e1, e2, e3 = relax_region(
                 hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
                 params[3], params[4], params[5], params[6], tol if last else loose, max_iter,
+                last,
             )  # fmt: skip
             if sweeps > max_iter:
                 unconverged[b] += 1
@@ -749,7 +755,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
         elif last and u0 < u1 and v0 < v1:
             sweeps = relax_region(
                 hb, ob, down[b], up[b], delta[b], u0, u1, v0, v1,
-                params[3], params[4], params[5], params[6], tol, max_iter,
+                params[3], params[4], params[5], params[6], tol, max_iter, True,
             )[0]  # fmt: skip
             if sweeps > max_iter:
                 unconverged[b] += 1

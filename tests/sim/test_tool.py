@@ -125,7 +125,8 @@ def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
     assert path.max() < CONFIG.h0 - 0.005
     # even depth along the path: no row of holes separated by ridges (the first column, where
     # the tool was pressed in, takes sand back from the press rim)
-    assert np.abs(np.diff(path[:, 1:], axis=1)).max() < 0.001
+    # (v3: 1.15 mm, the transient settlings within a move use pairs only)
+    assert np.abs(np.diff(path[:, 1:], axis=1)).max() < 0.0015
     # sand was pushed aside and ahead: levees beside the trench (their crests two to three
     # cells out, where the 30 degree walls of the 3 cm cut end), the berm beyond its end
     for levee in (heights[11:14, 8:19], heights[17:20, 8:19]):
