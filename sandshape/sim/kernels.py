@@ -9,11 +9,20 @@ A pair of neighbouring cells is unstable when its height difference exceeds its 
 (``c * tan(theta_start)`` for 4-neighbours, ``sqrt(2)`` times that for diagonals) plus a
 tolerance; it then sheds sand until it reaches its stop limit (the same with the angle of
 repose). Every sweep moves sand synchronously (Jacobi) from the higher to the lower cell of
-each unstable pair, each pair moving ``excess / (1 + max(gives, takes))`` (``_flow``): a lone
+each unstable pair, each pair moving ``excess / (2 max(gives, takes))`` (``_flow``): a lone
 pair lands exactly on its limit, a cell in several pairs never gives more than its largest
 excess. Flows approach the limit from above and never overshoot it, so sand settles *at* the
 angle of repose. Every transfer is antisymmetric, so volume is conserved to float rounding,
 and no height becomes negative.
+
+Pairs alone are anisotropic: a plane between the axes and the diagonals stands up to 2 deg
+steeper than the angle of repose (no pair lies along its gradient). Every 2 x 2 quad of cells is
+therefore checked too, on the magnitude of its bilinear gradient (exact for a plane of any
+orientation): an unstable quad has its plane part scaled down to the stop slope
+(``_quad_flow``), so slopes in every direction settle at the angle of repose. Each of the
+unstable pairs and quads a cell belongs to moves its share of its excess (``_flow``, the gives
+and takes counting a quad as two pairs), so a cliff's pair and quads together land on the
+angle, not below it.
 
 Only a rectangle is swept: the bounding box of the cells that changed in the previous sweep,
 grown by one cell. A pair can only turn unstable when one of its cells changes, so outside that
@@ -101,10 +110,70 @@ def _flow(excess, gives, takes):
     return excess / (1.0 + max(gives, takes))
 
 
+@_compile(inline="always")
+def _quad_free(obstacle, i, j):
+    """Whether no cell of the 2 x 2 quad with top-left cell ``(i, j)`` is an obstacle."""
+    return not (
+        obstacle[i, j] or obstacle[i, j + 1] or obstacle[i + 1, j] or obstacle[i + 1, j + 1]
+    )
+
+
+@_compile(inline="always")
+def _quad_gradient(h, i, j):
+    """Bilinear gradient ``(gx, gy)`` of the quad with top-left cell ``(i, j)`` [m per cell]."""
+    gx = 0.5 * (h[i, j + 1] + h[i + 1, j + 1] - h[i, j] - h[i + 1, j])
+    gy = 0.5 * (h[i + 1, j] + h[i + 1, j + 1] - h[i, j] - h[i, j + 1])
+    return gx, gy
+
+
+@_compile(inline="always")
+def _quad_flow(h, down, up, delta, i, j, limit, stop):
+    """Flatten an unstable quad's plane part to the stop slope (adds to ``delta``).
+
+    The quad's heights are a plane (gradient ``g``, exact for any planar surface, in any
+    direction) plus a residue; when ``|g|`` exceeds ``limit`` the plane part is scaled by
+    ``stop / |g|``, so a lone quad lands exactly on the angle of repose. The four corrections
+    sum to zero (volume is conserved) and are shared like ``_flow``: scaled by
+    ``2 / (1 + n)``, ``n`` the largest count of unstable pairs (a quad counting as two) of the
+    four cells, and never more than a losing cell holds.
+    """
+    gx, gy = _quad_gradient(h, i, j)
+    g2 = gx * gx + gy * gy
+    if g2 <= limit * limit:
+        return
+    g = math.sqrt(g2)
+    f = 1.0 - stop / g
+    # plane part of each corner: (gx * dx + gy * dy), corners at dx, dy = -+1/2
+    p00 = -0.5 * (gx + gy)
+    p01 = 0.5 * (gx - gy)
+    p10 = -p01
+    p11 = -p00
+    # a corner above the mean plane loses f * p; never more than its sand
+    if p00 > 0.0:
+        f = min(f, h[i, j] / p00)
+    if p01 > 0.0:
+        f = min(f, h[i, j + 1] / p01)
+    if p10 > 0.0:
+        f = min(f, h[i + 1, j] / p10)
+    if p11 > 0.0:
+        f = min(f, h[i + 1, j + 1] / p11)
+    load = max(
+        max(down[i, j], up[i, j]),
+        max(down[i, j + 1], up[i, j + 1]),
+        max(down[i + 1, j], up[i + 1, j]),
+        max(down[i + 1, j + 1], up[i + 1, j + 1]),
+    )
+    f *= 2.0 / (1.0 + load)
+    delta[i, j] -= f * p00
+    delta[i, j + 1] -= f * p01
+    delta[i + 1, j] -= f * p10
+    delta[i + 1, j + 1] -= f * p11
+
+
 @_compile()
 def relax_region(
     h, obstacle, down, up, delta, r0, r1, c0, c1, start_orth, start_diag, stop_orth, stop_diag,
-    tol, max_iter,
+    tol, max_iter, quads,
 ):  # fmt: skip
     """Settle the sand of one box in place, starting from the rectangle ``[r0, r1) x [c0, c1)``.
 
@@ -132,6 +201,9 @@ def relax_region(
         Excess over the start limit that still counts as stable [m].
     max_iter : int
         Cap on sweeps.
+    quads : bool
+        Whether 2 x 2 quads are settled too (the isotropic criterion); without them only pairs
+        are, which is cheaper and is what the transient settlings within a move use.
 
     Returns
     -------
@@ -182,6 +254,25 @@ def relax_region(
                     nr1 = max(nr1, k)
                     nc0 = min(nc0, j, m)
                     nc1 = max(nc1, j, m)
+                if quads and i + 1 < r1 and j + 1 < c1:
+                    # the gradient first: most quads are stable and leave before the obstacle
+                    # lookups
+                    gx, gy = _quad_gradient(h, i, j)
+                    if gx * gx + gy * gy > lim_orth * lim_orth and _quad_free(obstacle, i, j):
+                        # every cell of an unstable quad both gives and takes; a quad
+                        # counts as two pairs (its plane part spans two pair differences)
+                        down[i, j] += 2
+                        up[i, j] += 2
+                        down[i, j + 1] += 2
+                        up[i, j + 1] += 2
+                        down[i + 1, j] += 2
+                        up[i + 1, j] += 2
+                        down[i + 1, j + 1] += 2
+                        up[i + 1, j + 1] += 2
+                        nr0 = min(nr0, i)
+                        nr1 = max(nr1, i + 1)
+                        nc0 = min(nc0, j)
+                        nc1 = max(nc1, j + 1)
         if nr1 < 0:
             return sweeps, er0, er1, ec0, ec1
         if sweeps >= max_iter:
@@ -215,6 +306,8 @@ def relax_region(
                         f = _flow(-d - stop, down[k, m], up[i, j])
                         delta[k, m] -= f
                         delta[i, j] += f
+                if quads and i + 1 <= nr1 and j + 1 <= nc1 and _quad_free(obstacle, i, j):
+                    _quad_flow(h, down, up, delta, i, j, start_orth + tol, stop_orth)
         # pass 3: apply, clear the scratch
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
@@ -231,7 +324,7 @@ def relax_region(
 
 
 @_compile(parallel=True)
-def relax_batch(h, obstacle, limits, tol, max_iter, sweeps):
+def relax_batch(h, obstacle, limits, tol, max_iter, sweeps, quads):
     """Settle every box of ``h`` (B, H, W) in place over its whole grid; sweeps per box out.
 
     ``limits`` = (start_orth, start_diag, stop_orth, stop_diag) [m].
@@ -243,7 +336,7 @@ def relax_batch(h, obstacle, limits, tol, max_iter, sweeps):
         delta = np.zeros((rows, cols), dtype=np.float64)
         sweeps[b] = relax_region(
             h[b], obstacle[b], down, up, delta, 0, rows, 0, cols,
-            limits[0], limits[1], limits[2], limits[3], tol, max_iter,
+            limits[0], limits[1], limits[2], limits[3], tol, max_iter, quads,
         )[0]  # fmt: skip
 
 
@@ -465,14 +558,35 @@ def _hold(hb, ob, x, y, z, i0, i1, j0, j1):
 
 
 @_compile()
+def coarsen(h, hc, n, r0, r1, c0, c1):
+    """Set the cells ``[r0, r1) x [c0, c1)`` of ``hc`` to the mean of their ``n x n``
+    sub-cells in ``h``.
+
+    Summed as deviations from the first sub-cell, so a cell of equal sub-cells reports their
+    height exactly (an untouched bed stays at ``h0`` to the last bit).
+    """
+    scale = 1.0 / (n * n)
+    for i in range(r0, r1):
+        for j in range(c0, c1):
+            first = h[i * n, j * n]
+            total = 0.0
+            for k in range(i * n, (i + 1) * n):
+                for m in range(j * n, (j + 1) * n):
+                    total += h[k, m] - first
+            hc[i, j] = first + total * scale
+
+
+@_compile()
 def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, unconverged,
-             compacted, displaced, b, params):  # fmt: skip
+             compacted, displaced, b, params, hc, fpc):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
+    ``h``, ``obstacle``, the scratch and ``fp`` live on the sub-cell grid; ``hc`` (B, H, W) and
+    ``fpc`` are the cell grid's heights (sub-cell means) and footprint, updated at the end.
     ``params`` = (size_x, size_y, cell, start_orth, start_diag, stop_orth, stop_diag, tol,
-    max_iter, sub_step, wedge, rim_fraction, loose_tol). Writes the volume cut to
-    ``displaced[b]``; returns the number of covered cells the tool touches at the end (0: not
-    in sand).
+    max_iter, sub_step, wedge, rim_fraction, loose_tol, subdivision), lengths of the sub-cell
+    grid. Writes the volume cut to ``displaced[b]``; returns the number of covered sub-cells
+    the tool touches at the end (0: not in sand).
     """
     size_x = params[0]
     size_y = params[1]
@@ -541,6 +655,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     sz = pz
     # rectangle settled only to the loose tolerance during this step
     loose = max(params[12], tol)
+    isotropic = params[14] > 0.5  # 2 x 2 blocks settle too in the settling that ends the step
     # transient settles once per half tool width of travel (at least once per cell): the same
     # distance on every grid
     travel = max(cell, 0.5 * min(size_x, size_y))
@@ -623,6 +738,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
             sweeps, e0, e1, e2, e3 = relax_region(
                 hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
                 params[3], params[4], params[5], params[6], tol if last else loose, max_iter,
+                last and isotropic,
             )  # fmt: skip
             if sweeps > max_iter:
                 unconverged[b] += 1
@@ -640,7 +756,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
         elif last and u0 < u1 and v0 < v1:
             sweeps = relax_region(
                 hb, ob, down[b], up[b], delta[b], u0, u1, v0, v1,
-                params[3], params[4], params[5], params[6], tol, max_iter,
+                params[3], params[4], params[5], params[6], tol, max_iter, isotropic,
             )[0]  # fmt: skip
             if sweeps > max_iter:
                 unconverged[b] += 1
@@ -648,6 +764,15 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
     fp[b, 1] = q1
     fp[b, 2] = p0
     fp[b, 3] = p1
+    n = int(params[13])
+    coarse_rows = rows // n
+    coarse_cols = cols // n
+    coarsen(hb, hc[b], n, 0, coarse_rows, 0, coarse_cols)
+    i0, i1, j0, j1 = mask_rect(tx, ty, size_x, size_y, cell * n, coarse_rows, coarse_cols)
+    fpc[b, 0] = i0
+    fpc[b, 1] = i1
+    fpc[b, 2] = j0
+    fpc[b, 3] = j1
     pos[b, 0] = tx
     pos[b, 1] = ty
     pos[b, 2] = tz
@@ -663,21 +788,23 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
 # SandSim picks one by batch size (PARALLEL_MIN_BATCH).
 @_compile()
 def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                unconverged, compacted, displaced, params):  # fmt: skip
+                unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, one after the other (lowest overhead for small batches)."""
     for b in range(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params, hc,
+                              fpc)  # fmt: skip
 
 
 @_compile(parallel=True)
 def step_parallel(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                  unconverged, compacted, displaced, params):  # fmt: skip
+                  unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, boxes spread over the CPU threads (independent, so bitwise
     the same result as ``step_serial``)."""
     for b in prange(h.shape[0]):
         touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params)  # fmt: skip
+                              unconverged, compacted, displaced, b, params, hc,
+                              fpc)  # fmt: skip
 
 
 def empty_footprints(batch_size: int) -> np.ndarray:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
-from sim_checks import slope_excess
+from sim_checks import slope_excess, sub_slope_excess
 
 from sandshape.sim import SandConfig, SandSim, coverage
 
@@ -53,6 +53,8 @@ def test_two_cm_tool_covers_exactly_two_by_two_cells(x, y):
 
 @settings(max_examples=200, deadline=None)
 @given(x=st.floats(-0.05, 0.37), y=st.floats(-0.05, 0.37))
+@example(x=0.25, y=0.125)  # a tool edge on cell centres along y: 2 x 3 cells
+@example(x=0.255, y=0.125)  # along both axes: 3 x 3 cells
 def test_footprint_is_only_the_inside_part(x, y):
     sim = SandSim(CONFIG, 1)
     place(sim, x, y, 0.15)
@@ -60,9 +62,11 @@ def test_footprint_is_only_the_inside_part(x, y):
     expected = expected_mask(x, y, CONFIG)
     # the kernel counts whole cells from the lower edge; they agree except when an edge sits
     # on a cell centre to the last bit, so compare counts and containment with a margin
-    assert mask.sum() <= 4
+    # at most 3 cells per axis: a tool edge exactly on a cell centre counts that cell (a tie)
+    assert mask.sum() <= 9
     if not np.array_equal(mask, expected):
-        near = expected_mask(x + 1e-9, y + 1e-9, CONFIG) | expected_mask(x - 1e-9, y - 1e-9, CONFIG)
+        shifts = [(dx, dy) for dx in (-1e-9, 1e-9) for dy in (-1e-9, 1e-9)]
+        near = np.any([expected_mask(x + dx, y + dy, CONFIG) for dx, dy in shifts], axis=0)
         assert np.all(mask <= near)
 
 
@@ -115,7 +119,7 @@ def test_horizontal_stroke_ploughs_trench_berm_and_collapsed_walls():
     front = at_end[14:18, 23:26]
     assert front.max() > CONFIG.h0 + 0.005
     # walls beside the tool behind it already collapsed to the repose angle
-    assert slope_excess(at_end, CONFIG, sim.tool_mask()[0]) <= TOL
+    assert sub_slope_excess(sim) <= CONFIG.computing_grid().settle_tol + 1e-12
     sim.step(np.array([[0.22, 0.16, 0.12]]))  # lift out
     heights = sim.heights[0]
     assert not sim.in_sand()[0]
