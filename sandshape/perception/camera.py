@@ -65,6 +65,13 @@ def undistort(xd: np.ndarray, yd: np.ndarray, coeffs: tuple[float, ...]):
     return x, y
 
 
+MAX_IMAGE_PIXELS = 4096 * 4096
+"""Most pixels of a camera image (depth cameras give at most a few megapixels)."""
+
+MAX_FOCAL_IN_IMAGES = 100
+"""Largest focal length, in units of the image's longer side."""
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics, with OpenCV's lens distortion for a raw (unrectified) image.
@@ -96,6 +103,25 @@ class Intrinsics:
             raise ConfigError(f"image size must be positive, got {self.width} x {self.height}")
         if not (all(math.isfinite(v) for v in values) and self.fx > 0 and self.fy > 0):
             raise ConfigError(f"intrinsics need finite fx, fy > 0 and finite cx, cy, got {values}")
+        if self.width * self.height > MAX_IMAGE_PIXELS:
+            raise ConfigError(
+                f"image of {self.width} x {self.height} px is above the limit of "
+                f"{MAX_IMAGE_PIXELS} pixels (4096 x 4096)"
+            )
+        longest = max(self.width, self.height)
+        # a focal length of 100 image widths is a field of view of about half a degree
+        if max(self.fx, self.fy) > MAX_FOCAL_IN_IMAGES * longest:
+            raise ConfigError(
+                f"focal lengths fx = {self.fx:g}, fy = {self.fy:g} px are above "
+                f"{MAX_FOCAL_IN_IMAGES} x the image size ({longest} px): not a depth camera"
+            )
+        if not (
+            -self.width <= self.cx <= 2 * self.width and -self.height <= self.cy <= 2 * self.height
+        ):
+            raise ConfigError(
+                f"principal point ({self.cx:g}, {self.cy:g}) px lies far outside the "
+                f"{self.width} x {self.height} image"
+            )
         coeffs = tuple(float(v) for v in self.distortion)
         if len(coeffs) not in (0, 4, 5, 8) or not all(math.isfinite(v) for v in coeffs):
             raise ConfigError(

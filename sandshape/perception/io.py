@@ -167,21 +167,49 @@ def write_depth_png(path: Path | str, depth: np.ndarray, depth_scale: float = PN
 # -- calibration files ----------------------------------------------------------------------
 
 
+#: Largest calibration file read [bytes]; a camera_info message is about 1 kB.
+MAX_CALIBRATION_BYTES = 2**20
+
+
+def _yaml_documents(text: str) -> list:
+    """The YAML documents of ``text``, refusing anchors and aliases: a camera message has
+    none, and aliases are how a kilobyte of YAML expands into gigabytes ("billion laughs")."""
+    import yaml
+
+    class _NoAliasLoader(yaml.SafeLoader):
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent) or getattr(self.peek_event(), "anchor", None):
+                raise PerceptionInputError(
+                    "YAML anchors and aliases (& and *) are not accepted in calibration files"
+                )
+            return super().compose_node(parent, index)
+
+    return [d for d in yaml.load_all(text, Loader=_NoAliasLoader) if d is not None]
+
+
 def _load_mapping(path: Path) -> dict:
     suffix = path.suffix.lower()
     if suffix not in (".json", ".yaml", ".yml"):
         raise PerceptionInputError(f"{path}: calibration files are .json, .yaml or .yml")
-    text = path.read_text()
+    size = path.stat().st_size
+    if size > MAX_CALIBRATION_BYTES:
+        raise PerceptionInputError(
+            f"{path}: {size} bytes is above the limit of {MAX_CALIBRATION_BYTES} bytes for a "
+            "calibration file"
+        )
     documents = []
     try:
+        text = path.read_bytes().decode("utf-8")
         if suffix == ".json":
             data = json.loads(text)
         else:
-            import yaml
-
             # ``rostopic echo -n1`` / ``ros2 topic echo --once`` end the message with "---"
-            documents = [d for d in yaml.safe_load_all(text) if d is not None]
+            documents = _yaml_documents(text)
             data = documents[0] if len(documents) == 1 else None
+    except UnicodeDecodeError:
+        raise PerceptionInputError(f"{path}: not a text file (not UTF-8)") from None
+    except RecursionError:
+        raise PerceptionInputError(f"{path}: nested too deeply") from None
     except (json.JSONDecodeError, ValueError) as err:
         raise PerceptionInputError(f"{path}: not valid {suffix[1:].upper()} ({err})") from None
     except Exception as err:  # yaml.YAMLError and friends
@@ -290,6 +318,11 @@ def read_intrinsics(path: Path | str, rectified: bool = False) -> Intrinsics:
             p = _numbers(path, name, proj, 12).reshape(3, 4)
             if p[0, 0] > 0 and p[1, 1] > 0:
                 return Intrinsics(width, height, p[0, 0], p[1, 1], p[0, 2], p[1, 2])
+            if p.any():  # all zeros is ROS's "not calibrated": the camera matrix below counts
+                raise PerceptionInputError(
+                    f"{path}: the projection matrix {name} needs focal lengths > 0, got "
+                    f"{p[0, 0]:g} and {p[1, 1]:g}"
+                )
         if rectified and distortion:
             raise PerceptionInputError(
                 f"{path}: a rectified image needs the projection matrix (P), which is missing"

@@ -18,6 +18,7 @@ the joint waypoints, the limits, the robot placement and the total duration.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -265,6 +266,19 @@ def write_trajectory(traj: JointTrajectory, path: str | Path) -> Path:
     return write_text_atomic(path.with_suffix(".json"), json.dumps(meta, indent=1) + "\n")
 
 
+MAX_SAMPLE_PERIOD_S = 0.1
+"""Longest sample period of a trajectory file [s] (servoJ streams at 125-500 Hz)."""
+
+MAX_SAMPLES = 300_000
+"""Most samples of a trajectory file: ten minutes at 500 Hz."""
+
+MAX_TRAJECTORY_BYTES = MAX_SAMPLES * 400
+"""Largest trajectory CSV read [bytes]: checked before reading, so a huge file fails at once."""
+
+MAX_TRAJECTORY_JSON_BYTES = 16 * 2**20
+"""Largest trajectory JSON read [bytes]."""
+
+
 def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> JointTrajectory:
     """Read a trajectory written by :func:`write_trajectory` (CSV plus its JSON).
 
@@ -276,9 +290,14 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
     """
     path = Path(path)
     json_path = Path(json_path) if json_path else path.with_suffix(".json")
-    for file in (path, json_path):
+    for file, limit in ((path, MAX_TRAJECTORY_BYTES), (json_path, MAX_TRAJECTORY_JSON_BYTES)):
         if not file.is_file():
             raise TrajectoryFileError(f"{file}: no such file")
+        if file.stat().st_size > limit:
+            raise TrajectoryFileError(
+                f"{file}: {file.stat().st_size} bytes is above the limit of {limit} bytes "
+                f"(a trajectory holds at most {MAX_SAMPLES} samples)"
+            )
     try:
         meta = json.loads(json_path.read_text())
         robot = RobotConfig.from_dict(meta["robot"])
@@ -288,14 +307,36 @@ def read_trajectory(path: str | Path, json_path: str | Path | None = None) -> Jo
         times = np.asarray(meta["waypoint_times_s"], dtype=np.float64)
         joints = np.asarray(meta["joint_waypoints_rad"], dtype=np.float64).reshape(-1, 6)
         period = float(meta["sample_period_s"])
-    except (ValueError, KeyError, TypeError) as err:
-        raise TrajectoryFileError(f"{path}: malformed trajectory ({err})") from None
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, RecursionError) as err:
+        # RecursionError: a JSON nested too deep; AttributeError: a list where a mapping belongs
+        raise TrajectoryFileError(
+            f"{path}: malformed trajectory ({type(err).__name__}: {err})"
+        ) from None
     if header != COLUMNS or table.shape[1] != len(COLUMNS) or len(table) < 1:
         raise TrajectoryFileError(f"{path}: expected the columns {','.join(COLUMNS)}")
     if not len(waypoints) == len(times) == len(joints) >= 1:
         raise TrajectoryFileError(f"{json_path}: waypoints, their times and joints must match")
+    if len(table) > MAX_SAMPLES:
+        raise TrajectoryFileError(f"{path}: {len(table)} samples, above the limit of {MAX_SAMPLES}")
     if not np.isfinite(table).all():
         raise TrajectoryFileError(f"{path}: samples must be finite")
+    if not (math.isfinite(period) and 0 < period <= MAX_SAMPLE_PERIOD_S):
+        raise TrajectoryFileError(
+            f"{json_path}: sample_period_s must lie in (0, {MAX_SAMPLE_PERIOD_S}] s, got {period}"
+        )
+    if abs(table[0, 0]) > 1e-9:
+        raise TrajectoryFileError(f"{path}: the first sample must be at t = 0 s, got {table[0, 0]}")
+    if not (np.isfinite(times).all() and abs(times[0]) <= 1e-9 and (np.diff(times) >= 0).all()):
+        raise TrajectoryFileError(
+            f"{json_path}: waypoint_times_s must be finite, start at 0 s and never decrease"
+        )
+    if times[-1] > table[-1, 0] + period:
+        raise TrajectoryFileError(
+            f"{json_path}: the last waypoint time {times[-1]} s is after the last sample "
+            f"({table[-1, 0]} s)"
+        )
+    if not (np.isfinite(waypoints).all() and np.isfinite(joints).all()):
+        raise TrajectoryFileError(f"{json_path}: waypoints and joint waypoints must be finite")
     if not np.allclose(np.diff(table[:, 0]), period, rtol=0, atol=1e-6):
         raise TrajectoryFileError(f"{path}: samples must be {period} s apart")
     traj = JointTrajectory(
