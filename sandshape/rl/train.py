@@ -352,6 +352,14 @@ class Trainer:
         self.out.mkdir(parents=True, exist_ok=True)
         if self._resuming:
             meta = ckpt.load_checkpoint(self.model, self.out)
+            if cfg.demos and not meta.get("demonstrations"):
+                # the warm start records its demonstrations only once it has finished: resumed
+                # from here, the run would skip the rest of cloning and the critic warm-up
+                raise ConfigError(
+                    f"{self.out} was interrupted during its warm start (demonstrations, cloning "
+                    "or critic warm-up), which cannot be resumed; run the same command again "
+                    "without --resume (into a new --out, or after removing this one)"
+                )
             self.history = meta.get("history", [])
             self.reference = meta.get("reference", {})
             self.best = meta.get("best", self.best)

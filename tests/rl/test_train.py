@@ -99,6 +99,23 @@ def test_interrupt_saves_a_resumable_checkpoint(small_goals_module, tmp_path, mo
     assert (tmp_path / "policy.safetensors").is_file()
 
 
+def test_a_run_interrupted_in_its_warm_start_is_not_resumed_as_if_warm(
+    small_goals_module, tmp_path, monkeypatch
+):
+    import sandshape.rl.train as train_module
+
+    def interrupted_warm_up(model, steps, batch_size):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "warm_up_critic", interrupted_warm_up)
+    config = tiny_config(demos=4, bc_steps=2, critic_warmup=5)
+    result = Trainer(config, tmp_path, goals=small_goals_module, progress=False).run()
+    assert result.interrupted
+    monkeypatch.undo()
+    with pytest.raises(ConfigError, match="interrupted during its warm start"):
+        Trainer.resume(tmp_path, goals=small_goals_module, progress=False).run()
+
+
 def test_presets_and_variants_are_complete_configs():
     paper = variant_config("paper")
     assert paper.net_arch == (512, 256, 128) and paper.batch_size == 256
