@@ -35,10 +35,11 @@ from sandshape.goals.goal import GoalSet
 
 def parse_point(text: str) -> tuple[float, float, float]:
     """``"X,Y,Z"`` in metres to a tuple; ConfigError on anything else."""
-    parts = text.split(",")
+    from sandshape.commands.robot_options import numbers
+
     try:
-        point = tuple(float(part) for part in parts)
-    except ValueError:
+        point = numbers("--start", text, 3)
+    except ConfigError:
         point = ()
     if len(point) != 3 or not all(abs(v) < 10 for v in point):
         raise ConfigError(f"--start must be X,Y,Z in metres (box frame), got {text!r}")

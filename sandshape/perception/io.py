@@ -345,17 +345,6 @@ def read_intrinsics(path: Path | str, rectified: bool = False) -> Intrinsics:
     )
 
 
-def _quaternion_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def read_pose(path: Path | str) -> Pose:
     """The camera pose in the box frame from a JSON file (see the module docstring)."""
     path = _exists(Path(path))
@@ -379,7 +368,10 @@ def read_pose(path: Path | str) -> Pose:
             q = _numbers(path, "quaternion", data["quaternion"], 4)
             if not math.isclose(float(np.linalg.norm(q)), 1.0, abs_tol=1e-3):
                 raise PerceptionInputError(f"{path}: 'quaternion' [x, y, z, w] must have norm 1")
-            return Pose(_quaternion_matrix(q), position)
+            from scipy.spatial.transform import Rotation
+
+            # [x, y, z, w], scalar last, as ROS and SciPy write it
+            return Pose(Rotation.from_quat(q).as_matrix(), position)
         if "look_at" in data:
             up = _numbers(path, "up", data.get("up", [0, 0, 1]), 3)
             return Pose.look_at(position, _numbers(path, "look_at", data["look_at"], 3), up)
