@@ -30,10 +30,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from sand_probes import box, presses, random_tool_walk, strokes  # noqa: E402
 
 from sandshape.sim import SandConfig, SandSim, coverage  # noqa: E402
-from sandshape.sim.probes import box, presses, strokes  # noqa: E402
-from sandshape.sim.trajectories import random_tool_walk  # noqa: E402
 
 TOOL = 0.02  # m
 THETA = 30.0  # deg

@@ -25,9 +25,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from sand_probes import random_tool_walk
 
 from sandshape.sim import SandConfig, SandSim
-from sandshape.sim.trajectories import random_tool_walk
 
 STEPS = 40
 MAX_INCREMENT = 0.04  # m per axis per step

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+from sand_probes import random_tool_walk
 
 from sandshape.sim import SandConfig, SandSim
-from sandshape.sim.trajectories import random_tool_walk
 
 
 def slope_excess(

@@ -10,9 +10,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from sand_probes import box, presses, stroke
 
 from sandshape.sim import ConvergenceWarning, SandConfig, SandSim, footprint_slices, relax
-from sandshape.sim.probes import box, presses, stroke
 
 
 def spread(values) -> float:
