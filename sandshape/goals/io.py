@@ -84,21 +84,26 @@ def _text(value: str) -> np.ndarray:
     return np.array(value, dtype=f"<U{max(1, len(value))}")
 
 
+def _goal_arrays(heights, cell_size, h0, families, seeds, params) -> dict[str, np.ndarray]:
+    """The members of a goal ``.npz`` (one goal or a set: ``heights`` as given)."""
+    return {
+        "format": _text(FORMAT_NAME),
+        "version": np.array(FORMAT_VERSION, dtype=np.int64),
+        "heights": np.ascontiguousarray(heights, dtype="<f8"),
+        "cell_size": np.array(cell_size, dtype="<f8"),
+        "h0": np.array(h0, dtype="<f8"),
+        "families": np.asarray(families, dtype=family_dtype(families)),
+        "seeds": np.asarray(seeds, dtype="<i8"),
+        "params": _text(json.dumps(params, sort_keys=True, allow_nan=False)),
+    }
+
+
 def save_goal_set(goals: GoalSet, path: str | Path) -> Path:
     """Write a goal set as a byte-reproducible ``.npz``; returns the path."""
-    return _write_npz(
-        Path(path),
-        {
-            "format": _text(FORMAT_NAME),
-            "version": np.array(FORMAT_VERSION, dtype=np.int64),
-            "heights": np.ascontiguousarray(goals.heights, dtype="<f8"),
-            "cell_size": np.array(goals.cell_size, dtype="<f8"),
-            "h0": np.array(goals.h0, dtype="<f8"),
-            "families": np.asarray(goals.families, dtype=family_dtype(goals.families)),
-            "seeds": np.asarray(goals.seeds, dtype="<i8"),
-            "params": _text(json.dumps(goals.params, sort_keys=True, allow_nan=False)),
-        },
+    arrays = _goal_arrays(
+        goals.heights, goals.cell_size, goals.h0, goals.families, goals.seeds, goals.params
     )
+    return _write_npz(Path(path), arrays)
 
 
 def save_goal(goal: Goal, path: str | Path) -> Path:
@@ -109,19 +114,10 @@ def save_goal(goal: Goal, path: str | Path) -> Path:
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        return _write_npz(
-            path,
-            {
-                "format": _text(FORMAT_NAME),
-                "version": np.array(FORMAT_VERSION, dtype=np.int64),
-                "heights": np.ascontiguousarray(goal.heights, dtype="<f8"),
-                "cell_size": np.array(goal.cell_size, dtype="<f8"),
-                "h0": np.array(goal.h0, dtype="<f8"),
-                "families": np.asarray([goal.family], dtype=family_dtype([goal.family])),
-                "seeds": np.asarray([goal.seed], dtype="<i8"),
-                "params": _text(json.dumps([goal.params], sort_keys=True, allow_nan=False)),
-            },
+        arrays = _goal_arrays(
+            goal.heights, goal.cell_size, goal.h0, [goal.family], [goal.seed], [goal.params]
         )
+        return _write_npz(path, arrays)
     if suffix == ".npy":
         with atomic_write(path) as f:
             np.lib.format.write_array(f, np.asarray(goal.heights, dtype="<f8"), allow_pickle=False)
