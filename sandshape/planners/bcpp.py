@@ -23,7 +23,7 @@ from sandshape.errors import ConfigError
 from sandshape.planners.boustrophedon import BoustrophedonCell, decompose
 from sandshape.planners.follower import WaypointFollower, steps_to_follow
 from sandshape.sim.config import SandConfig
-from sandshape.sim.footprint import footprint_slices
+from sandshape.sim.footprint import footprint_shape, footprint_slices
 
 
 class ToolDepth(str, Enum):
@@ -146,14 +146,6 @@ def footprint_cells(x: float, y: float, sand: SandConfig) -> tuple[slice, slice]
     footprint (``sandshape.sim.footprint_slices``, the cells ``tool_mask()`` shows), so the
     plan and the sand agree on what the tool covers."""
     return footprint_slices(x, y, sand)
-
-
-def footprint_shape(sand: SandConfig) -> tuple[int, int]:
-    """Footprint ``(rows, cols)`` in cells."""
-    return (
-        max(round(sand.tool_size[1] / sand.cell_size), 1),
-        max(round(sand.tool_size[0] / sand.cell_size), 1),
-    )
 
 
 def _band_waypoints(

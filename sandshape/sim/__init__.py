@@ -1,7 +1,7 @@
 """Height-map granular simulator (sand + tool). Knows nothing of goals, rewards or RL."""
 
 from sandshape.sim.config import SandConfig
-from sandshape.sim.footprint import coverage, footprint_mask, footprint_slices
+from sandshape.sim.footprint import coverage, footprint_mask, footprint_shape, footprint_slices
 from sandshape.sim.relax import ConvergenceWarning, relax
 from sandshape.sim.sim import SandSim
 from sandshape.sim.state import SimState
@@ -13,6 +13,7 @@ __all__ = [
     "SimState",
     "coverage",
     "footprint_mask",
+    "footprint_shape",
     "footprint_slices",
     "relax",
 ]

@@ -24,6 +24,15 @@ def footprint_slices(x: float, y: float, config: SandConfig) -> tuple[slice, sli
     return slice(i0, i1), slice(j0, j1)
 
 
+def footprint_shape(config: SandConfig) -> tuple[int, int]:
+    """The tool's size in whole cells ``(rows, cols)``, at least one each: the window a planner
+    aims the footprint with (the footprint itself spans one cell more on a tie)."""
+    return (
+        max(round(config.tool_size[1] / config.cell_size), 1),
+        max(round(config.tool_size[0] / config.cell_size), 1),
+    )
+
+
 def footprint_mask(x: float, y: float, config: SandConfig) -> np.ndarray:
     """``(H, W)`` bool map of :func:`footprint_slices`."""
     mask = np.zeros(config.grid_shape, dtype=bool)

@@ -54,7 +54,7 @@ from sandshape.env.execution import SAND_EXIT_STEPS, has_exited
 from sandshape.episodes.strategy import LIFT, EpisodeBatch, Strategy
 from sandshape.planners.mpc.config import MpcConfig
 from sandshape.planners.mpc.model import RolloutModel, Workspace
-from sandshape.sim import SandSim, SimState
+from sandshape.sim import SandSim, SimState, footprint_shape
 
 TRAVEL_CLEARANCE = 0.005
 """Height of the goal-seeking proposal's approach above the highest sand [m]."""
@@ -228,10 +228,7 @@ class MpcStrategy(Strategy):
         goals, masks = self._goals[index], self._masks[index]
         workspace = self._workspace.take(index)
         sand = env.sand
-        footprint = (
-            max(round(sand.tool_size[1] / sand.cell_size), 1),
-            max(round(sand.tool_size[0] / sand.cell_size), 1),
-        )
+        footprint = footprint_shape(sand)
         proposal = seek_goal(
             pos,
             state.heights,
