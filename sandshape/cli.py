@@ -77,3 +77,10 @@ def run() -> None:
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")
         sys.exit(EXIT_INTERRUPTED)
+    except SystemExit as done:
+        # Typer turns a Ctrl-C outside the command (while it parses the arguments) into exit
+        # code 130 without a word; a command's own Ctrl-C is said by ``user_errors``
+        stopped_by = getattr(done.__context__, "__cause__", None)
+        if done.code == EXIT_INTERRUPTED and isinstance(stopped_by, KeyboardInterrupt):
+            sys.stderr.write("interrupted\n")
+        raise

@@ -303,3 +303,26 @@ def test_missing_folders_are_created_and_said(tmp_path):
     assert out.read_bytes().startswith(b"\x89PNG")
     assert f"created folder {tmp_path / 'new'}" in result.output
     assert f"created folder {tmp_path / 'new' / 'deeper'}" in result.output
+
+
+def test_ctrl_c_while_typer_parses_the_arguments_still_says_interrupted(monkeypatch, capsys):
+    """Typer turns a KeyboardInterrupt outside the command into a silent exit 130."""
+    import sandshape.cli as cli
+
+    class Exit(Exception):
+        exit_code = 130
+
+    def typer_like_app():
+        try:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as err:
+                raise Exit from err
+        except Exit as done:
+            sys.exit(done.exit_code)
+
+    monkeypatch.setattr(cli, "app", typer_like_app)
+    with pytest.raises(SystemExit) as stop:
+        cli.run()
+    assert stop.value.code == 130
+    assert capsys.readouterr().err == "interrupted\n"
