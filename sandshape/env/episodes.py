@@ -9,6 +9,7 @@ import numpy as np
 from sandshape.env.config import EnvConfig
 from sandshape.errors import ConfigError
 from sandshape.goals import GoalSet, check_goals_fit, goal_mask, place_goal, random_shift
+from sandshape.goals.rules import window_bounds
 
 
 @dataclass(frozen=True)
@@ -99,13 +100,9 @@ def check_placeable(goals: GoalSet, config: EnvConfig) -> None:
     """
     masks = goal_mask(goals.heights, config.sand.h0)
     rows, cols = config.sand.grid_shape
-    lo_r, lo_c = (rows - config.goal_window) // 2, (cols - config.goal_window) // 2
-    margin = config.max_shift
+    r0, r1, c0, c1 = window_bounds(rows, cols, config.goal_window, config.max_shift)
     inner = np.zeros((rows, cols), dtype=bool)
-    inner[
-        lo_r + margin : lo_r + config.goal_window - margin,
-        lo_c + margin : lo_c + config.goal_window - margin,
-    ] = True
+    inner[r0:r1, c0:c1] = True
     outside = (masks & ~inner).any(axis=(1, 2))
     if outside.any():
         index = int(np.flatnonzero(outside)[0])
@@ -114,6 +111,6 @@ def check_placeable(goals: GoalSet, config: EnvConfig) -> None:
         raise ConfigError(
             f"goal {index} (rows {rows_used[0]}-{rows_used[-1]}, cols {cols_used[0]}-"
             f"{cols_used[-1]}) does not stay inside the central {config.goal_window} x "
-            f"{config.goal_window} cells under a +-{margin}-cell shift; "
+            f"{config.goal_window} cells under a +-{config.max_shift}-cell shift; "
             f"{int(outside.sum())} of {len(goals)} goals are too large or off-centre"
         )

@@ -22,6 +22,7 @@ from sandshape.goals.rules import (  # noqa: F401  (re-exported: the goal module
     MAX_SHIFT,
     PLACEMENT_WINDOW,
     goal_mask,
+    window_bounds,
 )
 
 
@@ -259,11 +260,6 @@ class GoalSet:
         return f"GoalSet(n={len(self)}, shape={self.shape}, {per_family})"
 
 
-def _window_bounds(size: int, window: int) -> tuple[int, int]:
-    start = (size - window) // 2
-    return start, start + window
-
-
 def place_goal(
     heights: np.ndarray,
     shift: tuple[int, int],
@@ -312,8 +308,7 @@ def place_goal(
         mask = mask.reshape(-1, rows, cols).any(axis=0)
     r_any, c_any = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if r_any.size:
-        r0, r1 = _window_bounds(rows, window)
-        c0, c1 = _window_bounds(cols, window)
+        r0, r1, c0, c1 = window_bounds(rows, cols, window)
         if r_any[0] + dy < r0 or r_any[-1] + dy >= r1 or c_any[0] + dx < c0 or c_any[-1] + dx >= c1:
             raise ConfigError(
                 f"shift ({dy}, {dx}) moves the goal mask (rows {r_any[0]}-{r_any[-1]}, "

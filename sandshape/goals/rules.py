@@ -43,3 +43,12 @@ MAX_GOAL_EXTENT = 0.10
 
 #: Largest goal depth below the flat bed [m].
 MAX_GOAL_DEPTH = 0.03
+
+
+def window_bounds(rows: int, cols: int, window: int, margin: int = 0) -> tuple[int, int, int, int]:
+    """``(r0, r1, c0, c1)``: the cells a goal may occupy to stay inside the central ``window`` x
+    ``window`` cells of a ``rows`` x ``cols`` grid under any placement shift of up to
+    ``margin`` cells (``margin=0``: the window itself). Rows ``r0 <= r < r1``, same for cols."""
+    r0 = (rows - window) // 2 + margin
+    c0 = (cols - window) // 2 + margin
+    return r0, r0 + window - 2 * margin, c0, c0 + window - 2 * margin

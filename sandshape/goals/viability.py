@@ -22,6 +22,7 @@ from sandshape.goals.rules import (  # noqa: F401  (MAX_GOAL_* re-exported)
     MAX_SHIFT,
     PLACEMENT_WINDOW,
     goal_mask,
+    window_bounds,
 )
 from sandshape.sim.config import SandConfig
 
@@ -244,8 +245,7 @@ def goal_rule_violations(
     if is_single_stroke(mask, config.cell_size, config.tool_size):
         problems.append("goal can be made by one straight stroke of the tool")
     rows, cols = h.shape
-    lo_r, lo_c = (rows - window) // 2 + max_shift, (cols - window) // 2 + max_shift
-    hi_r, hi_c = lo_r + window - 2 * max_shift, lo_c + window - 2 * max_shift
+    lo_r, hi_r, lo_c, hi_c = window_bounds(rows, cols, window, max_shift)
     if r_any[0] < lo_r or r_any[-1] >= hi_r or c_any[0] < lo_c or c_any[-1] >= hi_c:
         problems.append(
             f"goal mask (rows {r_any[0]}-{r_any[-1]}, cols {c_any[0]}-{c_any[-1]}) leaves the "
