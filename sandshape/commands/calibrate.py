@@ -56,6 +56,7 @@ def calibrate(
     (yaw and position); prints the residuals and writes a calibration file."""
     import math
 
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.commands.robot_options import numbers
     from sandshape.perception.calibrate import (
         CalibrationError,
@@ -66,6 +67,10 @@ def calibrate(
     from sandshape.perception.io import read_depth_frames, read_intrinsics, read_pose
     from sandshape.sim import SandConfig
 
+    # the output is checked before the fit; every file read counts as an input
+    inputs = {f"DEPTH {i + 1}": frame for i, frame in enumerate(depth)}
+    inputs |= {"--intrinsics": intrinsics, "--extrinsics": extrinsics}
+    out = prepare_outputs([Output("--out", out, suffixes=(".json",))], inputs)["--out"]
     sand = SandConfig(grid_shape=(rows, cols), cell_size=cell_size, h0=h0)
     k = read_intrinsics(intrinsics, rectified)
     nominal = read_pose(extrinsics)

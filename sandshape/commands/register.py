@@ -49,6 +49,7 @@ def register(
 
     import numpy as np
 
+    from sandshape.atomic import Output, prepare_outputs
     from sandshape.robot.config import RobotConfig
     from sandshape.robot.registration import (
         RegistrationError,
@@ -57,6 +58,7 @@ def register(
         write_registration,
     )
 
+    out = prepare_outputs([Output("--out", out, suffixes=(".json",))])["--out"]  # before the fit
     if bool(touch) == bool(joints_touch):
         raise RegistrationError("give either --touch (TCP positions) or --joints-touch, 3-4 times")
     robot = RobotConfig()

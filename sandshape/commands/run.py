@@ -81,6 +81,14 @@ def run(
     if segment < 1 or (max_steps is not None and max_steps < 1):
         raise ConfigError("--segment and --max-steps must be >= 1")
     check_seed(seed)
+    from sandshape.atomic import Output, prepare_outputs
+
+    # outputs are checked before the arm moves; every file read counts as an input
+    paths = prepare_outputs(
+        [Output("--out", out, suffixes=(".json",)), Output("--log", log)],
+        {"GOAL": goal, "--bag": bag, "--extrinsics": extrinsics, "--registration": registration},
+    )
+    out, log = paths.get("--out"), paths.get("--log")
     placement = robot_config(registration, base_position, base_yaw, tool_length)
     target = load_goal(goal, index=index)
     sand, env = goal_box_configs(goal, GoalSet.from_goals([target]))

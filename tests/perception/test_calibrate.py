@@ -95,3 +95,14 @@ def test_pitch_is_recovered_through_depth_noise():
     assert _angle_deg(fitted.pose.rotation, true.pose.rotation) < 0.02
     rebuilt = Reconstructor(Camera(NOMINAL.intrinsics, fitted.pose), SAND)(depth[None])
     assert abs(rebuilt.heights[0].mean() - SAND.h0) < 2e-4
+
+
+def test_calibrate_refuses_to_write_over_one_of_its_inputs_before_the_fit(tmp_path):
+    np.save(tmp_path / "bed.npy", _flat_bed(NOMINAL))
+    intr, extr = write_calibration(tmp_path)
+    before = extr.read_bytes()
+    args = ["calibrate", str(tmp_path / "bed.npy"), "--intrinsics", str(intr)]
+    result = RUNNER.invoke(app, [*args, "--extrinsics", str(extr), "--out", str(extr)])
+    assert result.exit_code == 1
+    assert result.output.startswith("error:") and len(result.output.strip().splitlines()) == 1
+    assert "--extrinsics" in result.output and extr.read_bytes() == before
