@@ -69,6 +69,8 @@ def evaluate(
     ),
 ) -> None:
     """Evaluate methods on the same paired episodes and report Height Diff, Changed, Execution."""
+    from functools import partial
+
     from rich.console import Console
 
     from sandshape.atomic import Output, all_or_none, created_folders, prepare_outputs
@@ -118,34 +120,42 @@ def evaluate(
     sand, _ = goal_box_configs(goals_path, goal_set)
     env_config = EnvConfig(sand=sand, height_source=height_source, robot=robot)
     console = Console()
-    if seed_list is not None:
-        _evaluate_seeds(names, goal_set, config, env_config, seed_list, paths, progress, console)
-        if plots:
-            console.print(f"plots of seed {seed_list[0]} in {paths['--plots']}/", markup=False)
-        report_created(new_folders)
-        return
-    result = run_evaluation(names, goal_set, config, env_config, progress=progress)
-    report.print_report(result, console)
+    if seed_list is None:
+        result = run_evaluation(names, goal_set, config, env_config, progress=progress)
+        report.print_report(result, console)
+        evaluations = [result]
+        write_json, write_csv = (
+            partial(report.write_json, result),
+            partial(report.write_csv, result),
+        )
+    else:
+        from sandshape.evaluate import seeds
+
+        evaluations = _evaluate_seeds(
+            names, goal_set, config, env_config, seed_list, progress, console
+        )
+        write_json = partial(seeds.write_json, evaluations)  # every seed's episodes
+        write_csv = partial(seeds.write_csv, evaluations)
     said = []
     with all_or_none():  # every output, or none of them
         if json_path:
-            said.append(f"JSON written to {report.write_json(result, paths['--json'])}")
+            said.append(f"JSON written to {write_json(paths['--json'])}")
         if csv_path:
-            said.append(f"CSV written to {report.write_csv(result, paths['--csv'])}")
-        if plots:
-            bars = report.plot_metrics(result, paths["--plots"] / "metrics.png")
-            report.plot_episodes(result, paths["--plots"], goal_set.cell_size)
-            said.append(f"plots written to {bars.parent}/ (metrics.png, episode_*.png)")
+            said.append(f"CSV written to {write_csv(paths['--csv'])}")
+        if plots:  # of the first seed
+            bars = report.plot_metrics(evaluations[0], paths["--plots"] / "metrics.png")
+            report.plot_episodes(evaluations[0], paths["--plots"], goal_set.cell_size)
+            seed_note = "" if seed_list is None else f" of seed {seed_list[0]}"
+            said.append(f"plots{seed_note} written to {bars.parent}/ (metrics.png, episode_*.png)")
     for line in said:
         console.print(line, markup=False)
     report_created(new_folders)
 
 
-def _evaluate_seeds(names, goal_set, config, env_config, seed_list, paths, progress, console):
-    """Run every seed, print each one's table and the over-seeds table, write the files."""
+def _evaluate_seeds(names, goal_set, config, env_config, seed_list, progress, console) -> list:
+    """Run every seed, print each one's table and the over-seeds table; the evaluations."""
     from dataclasses import replace
 
-    from sandshape.atomic import all_or_none
     from sandshape.evaluate import evaluate as run_evaluation
     from sandshape.evaluate import report, seeds
 
@@ -158,14 +168,4 @@ def _evaluate_seeds(names, goal_set, config, env_config, seed_list, paths, progr
         console.print(report.render_table(evaluation, title))
         evaluations.append(evaluation)
     console.print(seeds.render_seed_table(evaluations))
-    said = []
-    with all_or_none():  # every output, or none of them
-        if paths.get("--json"):
-            said.append(f"JSON written to {seeds.write_json(evaluations, paths['--json'])}")
-        if paths.get("--csv"):
-            said.append(f"CSV written to {seeds.write_csv(evaluations, paths['--csv'])}")
-        if paths.get("--plots"):
-            report.plot_metrics(evaluations[0], paths["--plots"] / "metrics.png")
-            report.plot_episodes(evaluations[0], paths["--plots"], goal_set.cell_size)
-    for line in said:
-        console.print(line, markup=False)
+    return evaluations
