@@ -11,6 +11,8 @@ stop is absorbing, as the planner's is (:class:`StopRule`).
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -112,10 +114,85 @@ class BinnedPolicy(nn.Module):
         """Most probable bin of each axis ``(B, 3)`` in [-1, 1] and the stop probability
         ``(B,)`` for a batched observation, one forward pass."""
         tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
-        with torch.inference_mode():
-            logits, stop = self(tensors)
-        actions = self.bin_values[logits.argmax(dim=-1)]
-        return actions.numpy().astype(np.float64), torch.sigmoid(stop).numpy().astype(np.float64)
+        threads = torch.get_num_threads()
+        small = len(tensors["ee_pos"]) <= SERIAL_BATCH
+        if small:
+            # a few boxes' forward pass is too small to share: a second thread only waits (and
+            # on a busy machine waits for a core, 50-100 times the pass itself)
+            torch.set_num_threads(1)
+        try:
+            # oneDNN's convolutions pay a set-up per call that only large batches repay
+            with torch.inference_mode(), torch.backends.mkldnn.flags(enabled=not small):
+                logits, stop = self._frozen(tensors)(*(tensors[k] for k in sorted(tensors)))
+                actions = self.bin_values[logits.argmax(dim=-1)]
+                stop_prob = torch.sigmoid(stop)
+        finally:
+            torch.set_num_threads(threads)
+        return actions.numpy().astype(np.float64), stop_prob.numpy().astype(np.float64)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the frozen graphs are a cache of this process (and do not pickle): copies rebuild them
+        state = self.__dict__.copy()
+        state.pop("_frozen_cache", None)
+        state.pop("_weights", None)
+        return state
+
+    def _frozen(self, tensors: dict[str, torch.Tensor]) -> Callable[..., Any]:
+        """This network traced and frozen (TorchScript) for observations shaped like
+        ``tensors`` (traced under the caller's oneDNN setting): the same arithmetic in the same
+        order (bit for bit the eager result) with a third to a half less per-call overhead,
+        which dominates one robot's small batches.
+        Rebuilt when the weights change (training refits them in place) or the shapes do; the
+        eager network where TorchScript is unavailable (it is deprecated in recent torch)."""
+        names = sorted(tensors)
+        if "_weights" not in self.__dict__:
+            # walking the module tree costs as much as a small forward pass: once
+            self.__dict__["_weights"] = list(self.parameters())
+        key = (
+            tuple((k, tuple(tensors[k].shape)) for k in names),
+            tuple(p._version for p in self.__dict__["_weights"]),
+        )
+        cache = self.__dict__.setdefault("_frozen_cache", {})
+        if key not in cache:
+            if len(cache) >= MAX_FROZEN:
+                cache.clear()
+            cache[key] = self._trace(names, tuple(tensors[k] for k in names))
+        return cache[key]
+
+    def _trace(self, names: list[str], example: tuple[torch.Tensor, ...]) -> Callable[..., Any]:
+        was_training = self.training
+        positional = _Positional(self, names).eval()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                return torch.jit.freeze(torch.jit.trace(positional, example, check_trace=False))
+        except (AttributeError, RuntimeError):
+            return positional
+        finally:
+            self.train(was_training)
+
+
+SERIAL_BATCH = 16
+"""Batches up to this size (one robot, a few boxes) run their forward pass on one thread and
+without oneDNN (about half the time of one oneDNN call there; the results differ from a large
+batch's in the last bits, as an eager pass's of different batch sizes already do)."""
+
+MAX_FROZEN = 8
+"""Most frozen graphs a policy keeps (one per observation shape: batch sizes differ between
+training's rollouts, validation and one robot)."""
+
+
+class _Positional(nn.Module):
+    """``policy`` called with the observation's tensors in the order of ``names`` (a trace
+    takes tensors, not a dict)."""
+
+    def __init__(self, policy: BinnedPolicy, names: list[str]) -> None:
+        super().__init__()
+        self.policy = policy
+        self.names = names
+
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.policy(dict(zip(self.names, tensors, strict=True)))
 
 
 def soft_targets(actions: torch.Tensor, head: HeadSpec) -> torch.Tensor:

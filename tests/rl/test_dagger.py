@@ -17,7 +17,14 @@ from sandshape.errors import ConfigError
 from sandshape.rl.config import EncoderSpec, encoder_spec
 from sandshape.rl.dagger import DaggerTrainer, policy_spec
 from sandshape.rl.dagger_config import DaggerConfig
-from sandshape.rl.heads import BinnedPolicy, HeadSpec, StopRule, head_loss, soft_targets
+from sandshape.rl.heads import (
+    SERIAL_BATCH,
+    BinnedPolicy,
+    HeadSpec,
+    StopRule,
+    head_loss,
+    soft_targets,
+)
 from sandshape.rl.policy_file import build_actor, load_policy, read_header, save_policy
 from sandshape.rl.strategy import DEFAULT_POLICY, RlConfig, RlStrategy
 
@@ -60,6 +67,42 @@ def test_binned_head_picks_a_mode_where_mean_squares_average_them():
     chosen, stop = policy.eval().decide({k: v[:1].numpy() for k, v in obs.items()})
     assert chosen[0, 0] == pytest.approx(0.8) and chosen[0, 1:] == pytest.approx([0.0, 0.0])
     assert stop[0] < 0.1
+
+
+def eager_decide(policy: BinnedPolicy, obs: dict[str, np.ndarray]):
+    """decide's answer from the eager network (small batches go without oneDNN)."""
+    small = len(obs["ee_pos"]) <= SERIAL_BATCH
+    with torch.inference_mode(), torch.backends.mkldnn.flags(enabled=not small):
+        logits, stop = policy({k: torch.as_tensor(v) for k, v in obs.items()})
+    return policy.bin_values[logits.argmax(-1)].numpy(), torch.sigmoid(stop).numpy()
+
+
+def test_decide_runs_a_frozen_graph_bit_for_bit_and_follows_the_weights():
+    """decide's frozen TorchScript graph gives the eager network's answer exactly, at every
+    batch size, is rebuilt when an optimiser step changes the weights, and is dropped (not
+    pickled) when the policy is copied."""
+    import pickle
+
+    torch.manual_seed(1)
+    policy = BinnedPolicy(observation_space(EnvConfig()), TINY_ENCODER, (16,), HeadSpec()).eval()
+    for batch in (1, 3, SERIAL_BATCH + 1):
+        obs = numpy_obs(batch, seed=batch)
+        chosen, stop = policy.decide(obs)
+        want_chosen, want_stop = eager_decide(policy, obs)
+        np.testing.assert_array_equal(chosen, want_chosen)
+        np.testing.assert_array_equal(stop, want_stop.astype(np.float64))
+    obs = numpy_obs(2, seed=5)
+    before = policy.decide(obs)[1]
+    optimizer = torch.optim.SGD(policy.parameters(), lr=0.5)
+    loss = policy({k: torch.as_tensor(v) for k, v in obs.items()})[1].sum()
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    after = policy.decide(obs)[1]
+    assert not np.array_equal(after, before)
+    np.testing.assert_array_equal(after, eager_decide(policy, obs)[1].astype(np.float64))
+    copy = pickle.loads(pickle.dumps(policy))
+    np.testing.assert_array_equal(copy.decide(obs)[1], after)
 
 
 def test_stop_rule_is_absorbing_and_keeps_the_reserve():
