@@ -114,20 +114,21 @@ class BinnedPolicy(nn.Module):
         """Most probable bin of each axis ``(B, 3)`` in [-1, 1] and the stop probability
         ``(B,)`` for a batched observation, one forward pass."""
         tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
-        threads = torch.get_num_threads()
-        small = len(tensors["ee_pos"]) <= SERIAL_BATCH
-        if small:
+        threads, onednn = torch.get_num_threads(), torch.backends.mkldnn.enabled
+        if len(tensors["ee_pos"]) <= SERIAL_BATCH:
             # a few boxes' forward pass is too small to share: a second thread only waits (and
-            # on a busy machine waits for a core, 50-100 times the pass itself)
+            # on a busy machine waits for a core, 50-100 times the pass itself); oneDNN's
+            # convolutions pay a set-up per call that only large batches repay
             torch.set_num_threads(1)
+            torch.backends.mkldnn.enabled = False
         try:
-            # oneDNN's convolutions pay a set-up per call that only large batches repay
-            with torch.inference_mode(), torch.backends.mkldnn.flags(enabled=not small):
+            with torch.inference_mode():
                 logits, stop = self._frozen(tensors)(*(tensors[k] for k in sorted(tensors)))
                 actions = self.bin_values[logits.argmax(dim=-1)]
                 stop_prob = torch.sigmoid(stop)
         finally:
             torch.set_num_threads(threads)
+            torch.backends.mkldnn.enabled = onednn
         return actions.numpy().astype(np.float64), stop_prob.numpy().astype(np.float64)
 
     def __getstate__(self) -> dict[str, Any]:

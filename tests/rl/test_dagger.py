@@ -71,9 +71,13 @@ def test_binned_head_picks_a_mode_where_mean_squares_average_them():
 
 def eager_decide(policy: BinnedPolicy, obs: dict[str, np.ndarray]):
     """decide's answer from the eager network (small batches go without oneDNN)."""
-    small = len(obs["ee_pos"]) <= SERIAL_BATCH
-    with torch.inference_mode(), torch.backends.mkldnn.flags(enabled=not small):
-        logits, stop = policy({k: torch.as_tensor(v) for k, v in obs.items()})
+    onednn = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = len(obs["ee_pos"]) > SERIAL_BATCH
+    try:
+        with torch.inference_mode():
+            logits, stop = policy({k: torch.as_tensor(v) for k, v in obs.items()})
+    finally:
+        torch.backends.mkldnn.enabled = onednn
     return policy.bin_values[logits.argmax(-1)].numpy(), torch.sigmoid(stop).numpy()
 
 
