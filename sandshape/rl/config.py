@@ -44,6 +44,12 @@ class EncoderSpec:
     paddings : tuple of int
         Zero padding of each convolution [cells]; empty: 1 for every layer (the encoders of
         the first policy files, whose 4 x 4 patch layer is therefore offset by one cell).
+    ego_window : int
+        When > 0, one more CNN branch (the same layers) sees the height difference, the goal
+        mask and an inside-the-box mask in an ``ego_window`` x ``ego_window``-cell window
+        centred on the tool's cell: the move to make is then where a feature lies relative to
+        the window's centre, the same wherever the tool is (translation equivariance that a
+        CNN over the whole box has to learn cell by cell). 0: no such branch.
     """
 
     kind: str = "gated"
@@ -55,6 +61,7 @@ class EncoderSpec:
     features_dim: int = 128
     velocity_gain: float = 0.0
     paddings: tuple[int, ...] = ()
+    ego_window: int = 0
 
     def __post_init__(self) -> None:
         for name in ("channels", "kernels", "strides", "paddings"):
@@ -88,6 +95,11 @@ class EncoderSpec:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value > 8192:
                 raise ConfigError(f"encoder {name} must be an integer in [1, 8192], got {value!r}")
+        window = self.ego_window
+        if isinstance(window, bool) or not isinstance(window, int) or not 0 <= window <= 256:
+            raise ConfigError(f"encoder ego_window must be an integer in [0, 256], got {window!r}")
+        if window and self.kind == "img":
+            raise ConfigError("the ego window needs the height difference, not the img encoder")
         if not (isinstance(self.velocity_gain, (int, float)) and 0 <= self.velocity_gain <= 1e3):
             raise ConfigError(
                 f"encoder velocity_gain must lie in [0, 1000], got {self.velocity_gain!r}"
@@ -127,6 +139,9 @@ ENCODERS: dict[str, EncoderSpec] = {
         velocity_gain=4.0,
     ),
 }
+# The patch encoder plus a 32 x 32-cell window centred on the tool (the whole box for a tool in
+# the middle, half of it for one at an edge).
+ENCODERS["ego"] = replace(ENCODERS["patch"], ego_window=32)
 """Encoders by ``--encoder`` name."""
 
 

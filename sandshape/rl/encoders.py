@@ -24,6 +24,37 @@ MASKS = ("ee_mask", "goal_mask")
 VECTOR_KEYS = ("ee_pos", "ee_pos_prev")
 
 
+EGO_CHANNELS = ("height_diff", "goal_mask")
+
+
+def egocentric(obs: dict[str, torch.Tensor], window: int) -> torch.Tensor:
+    """``(B, 3, window, window)``: the height difference, the goal mask and an inside-the-box
+    mask (1 on the box's cells), shifted so that the tool's cell (the rounded centroid of its
+    footprint mask, halves rounded up; the box centre when the tool is outside) is the window's
+    cell ``(window // 2, window // 2)``. Cells beyond the box are 0 in all three maps."""
+    tool = obs["ee_mask"][:, 0]
+    batch, rows, cols = tool.shape
+    area = tool.sum(dim=(1, 2))
+    row_weights, col_weights = tool.sum(dim=2), tool.sum(dim=1)
+    centre_row = (row_weights * torch.arange(rows, dtype=tool.dtype)).sum(1) / area.clamp(min=1)
+    centre_col = (col_weights * torch.arange(cols, dtype=tool.dtype)).sum(1) / area.clamp(min=1)
+    outside = area == 0
+    centre_row = torch.where(outside, torch.full_like(centre_row, (rows - 1) / 2), centre_row)
+    centre_col = torch.where(outside, torch.full_like(centre_col, (cols - 1) / 2), centre_col)
+    maps = torch.cat([*(obs[k] for k in EGO_CHANNELS), torch.ones_like(obs["goal_mask"])], 1)
+    half = window // 2
+    padded = nn.functional.pad(maps, (half, window - half, half, window - half))
+    # window cell k of a box's rows is padded row (centre - half + k) + half = centre + k
+    # halves round up, always (torch.round's half-to-even would move the window by a cell
+    # between neighbouring tool positions of a 2-cell footprint)
+    offsets = torch.arange(window)
+    row_index = torch.floor(centre_row + 0.5).long()[:, None] + offsets
+    col_index = torch.floor(centre_col + 0.5).long()[:, None] + offsets
+    boxes = torch.arange(batch)[:, None, None]
+    shifted = padded.permute(0, 2, 3, 1)[boxes, row_index[:, :, None], col_index[:, None, :]]
+    return shifted.permute(0, 3, 1, 2)
+
+
 def conv_stack(in_channels: int, spec: EncoderSpec, grid: tuple[int, int]) -> nn.Sequential:
     """Convolutions (ReLU) -> flatten -> linear ``spec.map_features`` -> ReLU."""
     layers: list[nn.Module] = []
@@ -76,6 +107,11 @@ class MapEncoder(BaseFeaturesExtractor):
         else:
             self.surface = conv_stack(3, spec, grid)
             self.goal = None
+        self.ego = None
+        if spec.ego_window:
+            window = (spec.ego_window, spec.ego_window)
+            self.ego = conv_stack(len(EGO_CHANNELS) + 1, spec, window)
+            map_width += spec.map_features
         width = spec.ee_features
         inputs = 9 if spec.velocity_gain > 0 else 6
         self.ee = nn.Sequential(
@@ -87,7 +123,15 @@ class MapEncoder(BaseFeaturesExtractor):
         self.last_gate: torch.Tensor | None = None
 
     def map_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The (gated) map features ``(B, map_features)`` (``2 * map_features`` for img)."""
+        """The (gated) map features ``(B, map_features)`` (``2 * map_features`` for img), and
+        the tool-centred window's after them."""
+        features = self._box_features(obs)
+        if self.ego is None:
+            return features
+        window = egocentric(obs, self.spec.ego_window)
+        return torch.cat([features, self.ego(window)], dim=1)
+
+    def _box_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         if self.spec.kind == "img":
             masks = torch.cat([obs[k] for k in MASKS], dim=1)
             return torch.cat([self.surface(obs[DEPTH_KEY]), self.goal(masks)], dim=1)

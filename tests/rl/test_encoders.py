@@ -10,7 +10,7 @@ from sandshape.env.config import EnvConfig
 from sandshape.env.observations import observation_space
 from sandshape.errors import ConfigError
 from sandshape.rl.config import ENCODERS, EncoderSpec, encoder_spec
-from sandshape.rl.encoders import MapEncoder, policy_kwargs
+from sandshape.rl.encoders import MapEncoder, egocentric, policy_kwargs
 
 #: The ABL-IMG observation: the camera's depth image and the masks.
 IMAGE_ENV = EnvConfig(observation="depth_image", height_source="reconstructed")
@@ -63,6 +63,48 @@ def test_bad_encoder_specs_are_refused():
         EncoderSpec(channels=(8, 16), kernels=(3,), strides=(2, 2))
     with pytest.raises(ConfigError, match="unknown encoder"):
         encoder_spec("vit")
+    with pytest.raises(ConfigError, match="ego_window"):
+        EncoderSpec(ego_window=-1)
+    with pytest.raises(ConfigError, match="img encoder"):
+        EncoderSpec(kind="img", ego_window=16)
+
+
+def footprint_obs(top: int, left: int) -> dict[str, torch.Tensor]:
+    """One box: a random height difference and goal mask, a 2 x 2-cell tool at (top, left)."""
+    generator = torch.Generator().manual_seed(0)
+    obs = {
+        "height_diff": torch.rand(1, 1, 32, 32, generator=generator) * 2 - 1,
+        "goal_mask": (torch.rand(1, 1, 32, 32, generator=generator) > 0.5).float(),
+        "ee_mask": torch.zeros(1, 1, 32, 32),
+    }
+    obs["ee_mask"][0, 0, top : top + 2, left : left + 2] = 1.0
+    return obs
+
+
+@pytest.mark.parametrize("top, left", [(10, 11), (11, 12), (0, 30), (30, 0)])
+def test_ego_window_centres_the_tool_cell_and_zeroes_what_lies_beyond_the_box(top, left):
+    """A 2 x 2 footprint's centroid lies on a cell corner; the window always centres the cell
+    below and right of it (halves round up, at even and odd positions alike)."""
+    obs = footprint_obs(top, left)
+    window = egocentric(obs, 32)
+    assert window.shape == (1, 3, 32, 32)
+    row, col = top + 1, left + 1
+    for k in range(32):  # window cell (k, 16) is box cell (row - 16 + k, col)
+        box_row = row - 16 + k
+        inside = 0 <= box_row < 32
+        want = obs["height_diff"][0, 0, box_row, col] if inside else 0.0
+        assert float(window[0, 0, k, 16]) == pytest.approx(float(want))
+        assert float(window[0, 2, k, 16]) == float(inside)
+    seen = obs["goal_mask"][0, 0, max(row - 16, 0) : row + 16, max(col - 16, 0) : col + 16]
+    assert float(window[0, 1].sum()) == pytest.approx(float(seen.sum()))
+
+
+def test_ego_window_of_a_tool_outside_the_box_is_the_box_centred():
+    obs = footprint_obs(0, 0)
+    obs["ee_mask"].zero_()
+    window = egocentric(obs, 32)
+    assert float(window[0, 2].sum()) == 32 * 32  # the whole box, cell (16, 16) at the centre
+    assert torch.equal(window[0, 0], obs["height_diff"][0, 0])
 
 
 @pytest.mark.slow
