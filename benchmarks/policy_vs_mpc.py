@@ -7,7 +7,7 @@ episode [ms] (total ``act`` time / episodes), Height Diff and Execution; then th
 Target: the policy at least 20 x faster per episode than MPC.
 
     python benchmarks/policy_vs_mpc.py [--policy FILE] [--episodes 20] [--batch 1]
-        [--goals validation] [--obs privileged] [--stop-threshold 0.5]
+        [--goals validation] [--obs privileged] [--stop-threshold P]
 
 The last line is ``policy_ms_per_episode=... mpc_ms_per_episode=... speedup=...
 target_met=...``.
@@ -68,7 +68,10 @@ def main() -> None:
     parser.add_argument("--goals", default="validation", help="goal file or a shipped set name")
     parser.add_argument("--obs", default="privileged", help="height source of both methods")
     parser.add_argument(
-        "--stop-threshold", type=float, default=0.5, help="stop probability of a binned policy"
+        "--stop-threshold",
+        type=float,
+        default=None,
+        help="stop probability of a binned policy (default: the one its file records)",
     )
     args = parser.parse_args()
     torch.set_num_threads(1)

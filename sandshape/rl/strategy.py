@@ -28,18 +28,35 @@ class RlConfig:
     deterministic : bool
         Act with the policy's mean action (True) or sample from it, with noise drawn from each
         episode's own generator so that results stay reproducible.
-    stop_threshold : float
+    stop_threshold : float, optional
         A binned policy (the dagger recipe) stops for good once its stop probability passes
-        this; other policies ignore it.
+        this; other policies ignore it. None (default): the threshold the policy file records
+        (``provenance.stop_threshold``, chosen on validation episodes before it was shipped),
+        else :data:`DEFAULT_STOP_THRESHOLD`.
     """
 
     path: str = ""
     deterministic: bool = True
-    stop_threshold: float = 0.5
+    stop_threshold: float | None = None
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.stop_threshold <= 1.0:
+        if self.stop_threshold is not None and not 0.0 <= self.stop_threshold <= 1.0:
             raise ConfigError(f"stop_threshold must lie in [0, 1], got {self.stop_threshold}")
+
+
+DEFAULT_STOP_THRESHOLD = 0.5
+"""Stop threshold of a binned policy whose file records none."""
+
+
+def recorded_stop_threshold(header: dict) -> float:
+    """The stop threshold a policy file's header records (:data:`DEFAULT_STOP_THRESHOLD` when
+    none); PolicyFileError when it is not a number in [0, 1]."""
+    from sandshape.rl.errors import PolicyFileError
+
+    value = header.get("provenance", {}).get("stop_threshold", DEFAULT_STOP_THRESHOLD)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+        raise PolicyFileError(f"the policy's recorded stop_threshold {value!r} is not in [0, 1]")
+    return float(value)
 
 
 # Settings that change what the policy sees or what its actions do: they must match training.
@@ -116,9 +133,10 @@ class RlStrategy(Strategy):
             from sandshape.planners.mpc.strategy import LIFT_RESERVE
             from sandshape.rl.heads import StopRule
 
-            self.stop_rule = StopRule(
-                batch.size, env.max_steps, LIFT_RESERVE, self.config.stop_threshold
-            )
+            threshold = self.config.stop_threshold
+            if threshold is None:
+                threshold = recorded_stop_threshold(self.policy.header)
+            self.stop_rule = StopRule(batch.size, env.max_steps, LIFT_RESERVE, threshold)
 
     stop_rule = None
     """A binned policy's absorbing stop (:class:`~sandshape.rl.heads.StopRule`), else None."""

@@ -181,6 +181,35 @@ def test_binned_policy_in_the_strategy_lifts_out_for_good_once_stopped(tmp_path)
     np.testing.assert_allclose(result.tool[:, -1, 2], EnvConfig().workspace_height)
 
 
+def test_the_stop_threshold_a_policy_file_records_is_its_default(tmp_path):
+    """A stop probability of about 0.27 everywhere: under the file's recorded threshold 0.2 the
+    policy stops at once and never enters the sand; an explicit 0.5 overrides the record; no
+    record means 0.5; a bad record is a PolicyFileError."""
+    from sandshape.episodes import episode_batch, rollout
+    from sandshape.goals import GoalSet, generate_goal_set
+    from sandshape.rl.errors import PolicyFileError
+
+    spec = binned_spec()
+    actor = build_actor(spec)
+    with torch.no_grad():
+        actor.mlp[-1].weight[-1] = 0.0
+        actor.mlp[-1].bias[-1] = -1.0  # sigmoid(-1) = 0.27
+    goals = GoalSet.from_goals(generate_goal_set("rectangle", 2, seed=3, split="train"))
+    batch = episode_batch("rl", goals, np.arange(2), 0, EnvConfig())
+
+    def run(provenance, **config):
+        path = save_policy(tmp_path / "p.safetensors", actor, spec, provenance)
+        strategy = RlStrategy(RlConfig(path=str(path), **config))
+        return strategy, rollout(strategy, batch)
+
+    strategy, result = run({"stop_threshold": 0.2})
+    assert strategy.stop_rule.threshold == 0.2 and not result.in_sand.any()
+    assert run({"stop_threshold": 0.2}, stop_threshold=0.5)[0].stop_rule.threshold == 0.5
+    assert run({})[0].stop_rule.threshold == 0.5
+    with pytest.raises(PolicyFileError, match="stop_threshold"):
+        run({"stop_threshold": "high"})
+
+
 def test_bad_head_and_recipe_are_one_error_line(tmp_path):
     with pytest.raises(ConfigError, match="odd"):
         HeadSpec(bins=20)
