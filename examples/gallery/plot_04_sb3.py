@@ -6,8 +6,8 @@ Step the Gymnasium environment with an SB3 model
 simulator call, and ``sandshape.rl.encoders.policy_kwargs`` gives SB3's stock
 ``MultiInputPolicy`` the map encoder. Here a TD3 model learns for a few hundred transitions
 (far too few to shape anything: this shows the wiring, not a result) and then drives the
-single Gymnasium environment (``rgb_array`` rendering on). The shipped policy, trained for 44
-minutes with ``sandshape train``, then runs the same episode.
+single Gymnasium environment (``rgb_array`` rendering on). The shipped TD3 policy, trained
+for 44 minutes with ``sandshape train``, then runs the same episode.
 """
 
 # %%
@@ -53,12 +53,12 @@ print(f"return {total:.3f}; d_hat (mean error over the whole box) {info['d_hat_m
 print(f"rendered frame {frame.shape} {frame.dtype}")
 
 # %%
-# The shipped policy on the same episode (its actor is rebuilt from a safetensors file; nothing
+# The shipped TD3 policy on the same episode (its actor is rebuilt from a safetensors file; nothing
 # is unpickled).
 from sandshape.rl.policy_file import actor_actions, load_policy  # noqa: E402
-from sandshape.rl.strategy import DEFAULT_POLICY  # noqa: E402
+from sandshape.rl.strategy import TD3_POLICY  # noqa: E402
 
-policy = load_policy(DEFAULT_POLICY)
+policy = load_policy(TD3_POLICY)
 obs, info = env.reset(seed=3)
 for _ in range(env.config.max_steps):
     batched = {key: value[None] for key, value in obs.items()}
@@ -75,7 +75,7 @@ from sandshape.viz import new_figure, plot_height_map  # noqa: E402
 
 episode = new_figure((13, 3.8))
 maps = [goal, after_model, after_policy]
-titles = ["goal", "after the 320-step TD3 model", "after the shipped policy"]
+titles = ["goal", "after the 320-step TD3 model", "after the shipped TD3 policy"]
 lo = min(m.min() for m in maps) * 1000
 hi = max(m.max() for m in maps) * 1000
 for ax, heights, title in zip(episode.subplots(1, 3), maps, titles, strict=True):

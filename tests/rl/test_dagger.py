@@ -26,7 +26,7 @@ from sandshape.rl.heads import (
     soft_targets,
 )
 from sandshape.rl.policy_file import build_actor, load_policy, read_header, save_policy
-from sandshape.rl.strategy import DEFAULT_POLICY, RlConfig, RlStrategy
+from sandshape.rl.strategy import DEFAULT_POLICY, TD3_POLICY, RlConfig, RlStrategy
 
 TINY_ENCODER = EncoderSpec(
     channels=(4, 4), kernels=(4, 3), strides=(4, 2), paddings=(0, 1),
@@ -157,9 +157,10 @@ def test_policy_file_round_trip_with_the_binned_head(tmp_path):
     assert header["head"] == {"kind": "bins", "bins": 21, "label_sigma": 0.75}
     assert header["encoder"]["paddings"] == [0, 1]
     assert header["provenance"]["rounds"] == 3
-    # the shipped policy of format 1 still loads, as an SB3 actor without a head
-    if DEFAULT_POLICY.is_file():
-        assert load_policy(DEFAULT_POLICY).spec.head is None
+    # the shipped TD3 policy of format 1 still loads, as an SB3 actor without a head; the
+    # default is a dagger policy
+    assert load_policy(TD3_POLICY).spec.head is None
+    assert read_header(DEFAULT_POLICY)["algo"] == "dagger"
 
 
 def test_binned_policy_in_the_strategy_lifts_out_for_good_once_stopped(tmp_path):
