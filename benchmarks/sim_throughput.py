@@ -103,22 +103,26 @@ def time_sandshape(
     return timing
 
 
-def time_reference(config: SandConfig, moves: np.ndarray) -> tuple[float, float]:
-    """Steps per second (wall clock and per CPU-second) of the reference model on the same
-    moves (one box)."""
+def time_reference(config: SandConfig, episodes: list[np.ndarray]) -> Timing:
+    """Time the reference model (one box) on the moves of each of ``episodes`` (``(steps, 1,
+    3)`` positions [m] each, sandshape's own)."""
     model = ReferenceSandModel()
     width, depth = config.box_size
-    # box corner [m] -> box centre [mm]
-    x_mm = (moves[:, 0, 0] - width / 2) * 1000.0
-    y_mm = (moves[:, 0, 1] - depth / 2) * 1000.0
-    z_mm = moves[:, 0, 2] * 1000.0
-    model.step(float(x_mm[0]), float(y_mm[0]), float(z_mm[0]) + 100.0)  # warm-up, above sand
-    model.reset()
-    start, start_cpu = time.perf_counter(), time.process_time()
-    for x, y, z in zip(x_mm, y_mm, z_mm, strict=True):
-        model.step(float(x), float(y), float(z))
-    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
-    return len(moves) / wall, len(moves) / cpu
+    timing = Timing()
+    for moves in episodes:
+        # box corner [m] -> box centre [mm]
+        x_mm = (moves[:, 0, 0] - width / 2) * 1000.0
+        y_mm = (moves[:, 0, 1] - depth / 2) * 1000.0
+        z_mm = moves[:, 0, 2] * 1000.0
+        model.step(float(x_mm[0]), float(y_mm[0]), float(z_mm[0]) + 100.0)  # warm-up, above sand
+        model.reset()
+        start, start_cpu = time.perf_counter(), time.process_time()
+        for x, y, z in zip(x_mm, y_mm, z_mm, strict=True):
+            model.step(float(x), float(y), float(z))
+        timing.wall.append(time.perf_counter() - start)
+        timing.cpu.append(time.process_time() - start_cpu)
+        timing.moves.append(moves)
+    return timing
 
 
 def main() -> None:
@@ -172,17 +176,15 @@ def main() -> None:
         timings[name] = (b1, b256)
     config = next(iter(configs.values()))
     first_b1 = next(iter(timings.values()))[0]
-    ref = [time_reference(config, moves) for moves in first_b1.moves[:k_ref]]
-    # rates over the episodes together: steps over summed time
-    ref_wall = k_ref * STEPS / sum(STEPS / w for w, _ in ref)
-    ref_cpu = k_ref * STEPS / sum(STEPS / c for _, c in ref)
-    per_episode = ", ".join(f"{c:.1f}" for _, c in ref)
+    reference = time_reference(config, first_b1.moves[:k_ref])
+    ref_wall, ref_cpu = reference.rates()  # over the episodes together: steps / summed time
+    per_episode = ", ".join(f"{STEPS / c:.1f}" for c in reference.cpu)
     print(
         f"reference 60x30: {ref_wall:10.1f} steps/s      ({ref_cpu:.1f} per CPU-second;"
         f" {k_ref} episodes x {STEPS} steps, 1 box, the first B=1 episodes; per episode"
         f" {per_episode} per CPU-second)"
     )
-    legacy_wall, legacy_cpu = time_reference(config, random_moves(rng, 1, config))
+    legacy_wall, legacy_cpu = time_reference(config, [random_moves(rng, 1, config)]).rates()
     print(
         f"reference, legacy single episode: {legacy_wall:.1f} steps/s ({legacy_cpu:.1f} per"
         " CPU-second; the one episode drawn after the first model's moves, as recorded before)"
