@@ -1,9 +1,11 @@
 """Inference of a learned policy against the MPC planner it learned from, in one process.
 
 Both run the same paired validation episodes (goals held out of the training set; the test set
-stays untouched), each in batches of ``--batch`` episodes, and only their ``act`` calls are
-timed (the environment's own step is not inference). Printed per method: decision time per
-episode [ms] (total ``act`` time / episodes), Height Diff and Execution; then the ratio.
+stays untouched), each in batches of ``--batch`` episodes, taking turns batch by batch (a
+shared machine's speed drifts by a fifth within minutes; interleaved, both see the same drift),
+and only their ``act`` calls are timed (the environment's own step is not inference).
+Printed per method: decision time per episode [ms] (total ``act`` time / episodes), Height Diff
+and Execution; then the ratio.
 Target: the policy at least 20 x faster per episode than MPC.
 
     python benchmarks/policy_vs_mpc.py [--policy FILE] [--episodes 20] [--batch 1]
@@ -47,17 +49,29 @@ def timed(cls):
     return Timed
 
 
-def run(strategy, label: str, goals, episodes: np.ndarray, env: EnvConfig, batch: int):
-    """Seconds of ``act`` per episode, mean Height Diff [mm] and mean Execution [steps]."""
-    diffs, execution = [], []
-    strategy.act_s = 0.0
+def run_interleaved(strategies: dict, goals, episodes: np.ndarray, env: EnvConfig, batch: int):
+    """Per strategy (name -> ``(strategy, label)``): seconds of ``act`` per episode, mean Height
+    Diff [mm] and mean Execution [steps]. The strategies take turns batch by batch, so a machine
+    that speeds up or slows down (other work on shared cores) slows them alike."""
+    diffs = {name: [] for name in strategies}
+    execution = {name: [] for name in strategies}
+    for strategy, _ in strategies.values():
+        strategy.act_s = 0.0
     for start in range(0, len(episodes), batch):
-        drawn = episode_batch(label, goals, episodes[start : start + batch], 0, env)
-        metrics = episode_metrics(drawn, rollout(strategy, drawn))
-        diffs.append(metrics["height_diff_mm"])
-        execution.append(metrics["execution_steps"])
-    seconds = strategy.act_s / len(episodes)
-    return seconds, float(np.concatenate(diffs).mean()), float(np.concatenate(execution).mean())
+        chunk = episodes[start : start + batch]
+        for name, (strategy, label) in strategies.items():
+            drawn = episode_batch(label, goals, chunk, 0, env)
+            metrics = episode_metrics(drawn, rollout(strategy, drawn))
+            diffs[name].append(metrics["height_diff_mm"])
+            execution[name].append(metrics["execution_steps"])
+    return {
+        name: (
+            strategy.act_s / len(episodes),
+            float(np.concatenate(diffs[name]).mean()),
+            float(np.concatenate(execution[name]).mean()),
+        )
+        for name, (strategy, _) in strategies.items()
+    }
 
 
 def main() -> None:
@@ -81,12 +95,13 @@ def main() -> None:
     print(f"goals: {described}; {args.episodes} episodes in batches of {args.batch}")
     print(f"load: {os.getloadavg()[0]:.2f} (1-min average) on {os.cpu_count()} cores")
     config = RlConfig(path=str(args.policy), stop_threshold=args.stop_threshold)
-    policy = timed(RlStrategy)(config)
-    run(policy, "rl", goals, episodes[:1], env, 1)  # warm-up (allocations, first forward)
-    rows = {
-        f"policy {args.policy.name}": run(policy, "rl", goals, episodes, env, args.batch),
-        "MPC (default)": run(timed(MpcStrategy)(), "mpc", goals, episodes, env, args.batch),
+    strategies = {
+        f"policy {args.policy.name}": (timed(RlStrategy)(config), "rl"),
+        "MPC (default)": (timed(MpcStrategy)(), "mpc"),
     }
+    # warm-up: compilation, allocations, the first forward pass
+    run_interleaved(strategies, goals, episodes[:1], env, 1)
+    rows = run_interleaved(strategies, goals, episodes, env, args.batch)
     for name, (seconds, diff, steps) in rows.items():
         print(
             f"{name:>32}: {1e3 * seconds:8.1f} ms of decisions per episode | Height Diff "

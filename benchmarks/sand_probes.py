@@ -31,6 +31,9 @@ class Trench:
         last centre).
     removed : float
         Net displaced volume [m^3]: the volume missing below ``h0``.
+    sub_heights : (H n, W n) array
+        Final heights of the simulator's sub-cells [m] (``SandConfig.subdivision``; the cells
+        themselves when it is 1): the model's own surface, of which ``heights`` is the mean.
     """
 
     heights: np.ndarray
@@ -38,6 +41,7 @@ class Trench:
     mean_depth: float
     berm: float
     removed: float
+    sub_heights: np.ndarray
 
 
 def box(cell: float, size: float = 0.48, **kwargs) -> SandConfig:
@@ -86,13 +90,23 @@ def strokes(
     for k in range(1, moves + 1):
         sim.step(at(start + u * length * k / moves, z))
     sim.step(at(start + u * length, config.h0 + 0.05))
-    return [_trench(sim.heights[b].copy(), config, centres[b], u[b], length) for b in range(count)]
+    sub = sim.get_state().sub_heights
+    return [
+        trench_of(sim.heights[b].copy(), config, centres[b], u[b], length, sub[b])
+        for b in range(count)
+    ]
 
 
-def _trench(
-    heights: np.ndarray, config: SandConfig, centre: np.ndarray, u: np.ndarray, length: float
+def trench_of(
+    heights: np.ndarray,
+    config: SandConfig,
+    centre: np.ndarray,
+    u: np.ndarray,
+    length: float,
+    sub_heights: np.ndarray | None = None,
 ) -> Trench:
-    """The measures of the trench of a stroke of ``length`` along ``u`` centred at ``centre``."""
+    """The measures of the trench of a stroke of ``length`` along ``u`` centred at ``centre``
+    on the cells of ``config`` (``sub_heights`` default: ``heights``)."""
     c = config.cell_size
     ys, xs = (np.indices(heights.shape) + 0.5) * c
     along = (xs - centre[0]) * u[0] + (ys - centre[1]) * u[1]
@@ -106,6 +120,7 @@ def _trench(
         mean_depth=float(config.h0 - heights[path].mean()),
         berm=float(np.clip(heights - config.h0, 0, None)[beyond].sum() * c * c),
         removed=float(np.clip(config.h0 - heights, 0, None).sum() * c * c),
+        sub_heights=heights if sub_heights is None else sub_heights,
     )
 
 

@@ -15,12 +15,25 @@ Every check is a row with its criterion and PASS or FAIL:
   settled through ``SandSim`` on 1 cm cells: within 0.5 deg of the angle of repose;
 - volume conservation and non-negative heights over random tool walks.
 
+Like for like. A measure taken on 1 cm cells is partly a property of the 1 cm cells, not of the
+sand: a cell half over a pit and half over its rim reads the mean of both, so even an exact
+surface reads differently at different offsets. Every row therefore also shows the 2.5 mm
+result averaged onto the same 1 cm cells (the finer grid seen as the coarse grid sees it) and a
+second verdict, "like for like":
+
+- offset spreads: within 5 %, or within one percentage point of the spread of the 2.5 mm result
+  seen on 1 cm cells (the spread that the cell grid itself adds);
+- agreement with 2.5 mm cells: against the 2.5 mm result seen on 1 cm cells, same limit;
+- berm and levee flanks on 1 cm cells: measured on the model's own sub-cells (their
+  heights, the surface the 1 cm heights are the mean of), same +-2 deg;
+- the other rows: the same verdict (their criteria do not depend on the cell size).
+
 Both grids run the same sand model (``--model``, default v3; ``--sub-cell-size`` overrides its
 sub-cells, on the 2.5 mm grid too, where sub-cells of 2.5 mm or more are the grid itself).
 
 Usage: ``python benchmarks/sand_validation.py [--out docs/sand_validation.png] [--offsets K]
-[--seed S] [--model v3|v2] [--sub-cell-size M]``. Prints a markdown table; the last line is
-``checks_passed=<n>/<total>``.
+[--seed S] [--model v3|v2] [--sub-cell-size M]``. Prints a markdown table; its last two lines
+are ``like_for_like_passed=<m>/<total>`` and ``checks_passed=<n>/<total>``.
 """
 
 from __future__ import annotations
@@ -34,7 +47,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from sand_probes import box, presses, random_tool_walk, strokes  # noqa: E402
+from sand_probes import box, presses, random_tool_walk, strokes, trench_of  # noqa: E402
 
 from sandshape.sim import SandConfig, SandSim, coverage  # noqa: E402
 from sandshape.sim.config import V2_FIELDS, V3_FIELDS, SandModel  # noqa: E402
@@ -45,26 +58,82 @@ COARSE, FINE = 0.01, 0.0025  # m
 BOX = 0.32  # m
 PRESS_DEPTHS_MM = (2, 3, 5, 7, 10, 15, 20, 25, 30)
 SUB_CELL: dict = {}  # SandConfig overrides of every run (--model, --sub-cell-size)
+RATIO = round(COARSE / FINE)  # 2.5 mm cells per 1 cm cell and axis
+SPREAD = 0.05  # largest offset spread, a fraction of the mean
+FLANK_STEP = 0.0005  # m between the samples of a flank profile
+SLACK = 0.01  # like for like: spread allowed beyond the 2.5 mm result's own on 1 cm cells
 
 
 class Table:
-    """Rows ``(check, criterion, 1 cm cells, 2.5 mm cells or reference, PASS/FAIL)``."""
+    """Rows ``(check, criterion, 1 cm cells, 2.5 mm cells or reference, PASS/FAIL, 2.5 mm cells
+    seen on 1 cm cells, like-for-like PASS/FAIL)``."""
 
     def __init__(self) -> None:
         self.rows: list[tuple[str, ...]] = []
 
-    def add(self, check: str, criterion: str, coarse: str, fine: str, ok: bool | None) -> None:
-        verdict = "-" if ok is None else ("PASS" if ok else "**FAIL**")
-        self.rows.append((check, criterion, coarse, fine, verdict))
+    def add(
+        self,
+        check: str,
+        criterion: str,
+        coarse: str,
+        fine: str,
+        ok: bool | None,
+        seen: str = "",
+        fair: bool | None = None,
+    ) -> None:
+        """One row; ``fair`` None: the like-for-like verdict is ``ok``'s."""
+        verdict = _verdict(ok)
+        self.rows.append((check, criterion, coarse, fine, verdict, seen,
+                          verdict if fair is None else _verdict(fair)))  # fmt: skip
 
     def print(self) -> None:
-        print("| check | criterion | 1 cm cells | 2.5 mm cells / reference | result |")
-        print("|---|---|---|---|---|")
+        print(
+            "| check | criterion | 1 cm cells | 2.5 mm cells / reference | result"
+            " | 2.5 mm cells seen on 1 cm cells | like for like |"
+        )
+        print("|---|---|---|---|---|---|---|")
         for row in self.rows:
             print("| " + " | ".join(row) + " |")
-        graded = [r for r in self.rows if r[-1] != "-"]
-        passed = sum(r[-1] == "PASS" for r in graded)
-        print(f"\nchecks_passed={passed}/{len(graded)}")
+        graded = [r for r in self.rows if r[4] != "-"]
+        passed = sum(r[4] == "PASS" for r in graded)
+        fair = sum(r[6] == "PASS" for r in graded)
+        print(f"\nlike_for_like_passed={fair}/{len(graded)}")
+        print(f"checks_passed={passed}/{len(graded)}")
+
+
+def _verdict(ok: bool | None) -> str:
+    return "-" if ok is None else ("PASS" if ok else "**FAIL**")
+
+
+def block_mean(heights: np.ndarray, n: int = RATIO) -> np.ndarray:
+    """``(H, W)`` means of the ``n x n`` blocks of ``heights`` (H n, W n): a fine grid's heights
+    as a grid ``n`` times coarser sees them."""
+    rows, cols = heights.shape[0] // n, heights.shape[1] // n
+    return heights.reshape(rows, n, cols, n).mean(axis=(1, 3))
+
+
+def offset_rows(table: Table, name: str, what: str, unit: str, coarse: np.ndarray,
+                fine: np.ndarray, seen: np.ndarray, limit: float) -> None:  # fmt: skip
+    """The spread and agreement rows of one measure at ``K`` offsets: on 1 cm cells, on
+    2.5 mm cells and on 2.5 mm cells seen on 1 cm cells (each ``(K,)``)."""
+    s_c, s_f, s_s = spread(coarse), spread(fine), spread(seen)
+    table.add(
+        f"{name}: {what} spread", f"within {100 * SPREAD:.0f} % of the mean",
+        f"{coarse.min():.2f}-{coarse.max():.2f} {unit} ({100 * s_c:.1f} %)",
+        f"{fine.min():.2f}-{fine.max():.2f} {unit} ({100 * s_f:.1f} %)",
+        s_c <= SPREAD,
+        f"{seen.min():.2f}-{seen.max():.2f} {unit} ({100 * s_s:.1f} %)",
+        s_c <= max(SPREAD, s_s + SLACK),
+    )  # fmt: skip
+    gap = coarse.mean() / fine.mean() - 1
+    gap_seen = coarse.mean() / seen.mean() - 1
+    table.add(
+        f"{name}: {what}, 1 cm vs 2.5 mm", f"within {100 * limit:.0f} %",
+        f"{coarse.mean():.2f} {unit}", f"{fine.mean():.2f} {unit} ({100 * gap:+.1f} %)",
+        abs(gap) <= limit,
+        f"{seen.mean():.2f} {unit} ({100 * gap_seen:+.1f} %)",
+        abs(gap_seen) <= limit,
+    )  # fmt: skip
 
 
 def spread(values: np.ndarray) -> float:
@@ -131,30 +200,21 @@ def stroke_checks(table: Table, rng: np.random.Generator, count: int, ax) -> dic
         for label, theta in (("along x", 0.0), (f"at {angle:.0f} deg", angle)):
             u = np.tile([math.cos(math.radians(theta)), math.sin(math.radians(theta))], (count, 1))
             results = {}
+            coarse_config = box(COARSE, BOX, **SUB_CELL)
+            centres = np.array(coarse_config.box_size)[None] / 2 + offsets
             for cell in (COARSE, FINE):
                 trenches = strokes(box(cell, BOX, **SUB_CELL), depth_mm / 1000, u, offsets)
-                results[cell] = (
-                    np.array([t.removed for t in trenches]) * 1e6,
-                    np.array([t.mean_depth for t in trenches]) * 1000,
-                )
+                results[cell] = _stroke_measures(trenches)
                 kept[(depth_mm, label, cell)] = trenches
+            seen = [
+                trench_of(block_mean(t.heights), coarse_config, centres[b], u[b], 0.16)
+                for b, t in enumerate(kept[(depth_mm, label, FINE)])
+            ]
+            results["seen"] = _stroke_measures(seen)
             name = f"{depth_mm} mm stroke {label}, {count} offsets"
             for k, (what, unit) in enumerate((("hole volume", "cm^3"), ("mean depth", "mm"))):
-                c_vals, f_vals = results[COARSE][k], results[FINE][k]
-                s_c, s_f = spread(c_vals), spread(f_vals)
-                table.add(
-                    f"{name}: {what} spread", "within 5 % of the mean",
-                    f"{c_vals.min():.2f}-{c_vals.max():.2f} {unit} ({100 * s_c:.1f} %)",
-                    f"{f_vals.min():.2f}-{f_vals.max():.2f} {unit} ({100 * s_f:.1f} %)",
-                    s_c <= 0.05,
-                )  # fmt: skip
-                gap = c_vals.mean() / f_vals.mean() - 1
-                table.add(
-                    f"{name}: {what}, 1 cm vs 2.5 mm", "within 10 %",
-                    f"{c_vals.mean():.2f} {unit}",
-                    f"{f_vals.mean():.2f} {unit} ({100 * gap:+.1f} %)",
-                    abs(gap) <= 0.10,
-                )  # fmt: skip
+                offset_rows(table, name, what, unit, results[COARSE][k], results[FINE][k],
+                            results["seen"][k], 0.10)  # fmt: skip
             if theta == 0.0:
                 ax.plot(offsets[:, 1] * 1000, results[COARSE][0], "o", ms=4,
                         label=f"{depth_mm} mm stroke, 1 cm")  # fmt: skip
@@ -164,6 +224,14 @@ def stroke_checks(table: Table, rng: np.random.Generator, count: int, ax) -> dic
     ax.set_title("strokes along x at random sub-cell offsets")
     ax.legend(fontsize=7)
     return kept
+
+
+def _stroke_measures(trenches: list) -> tuple[np.ndarray, np.ndarray]:
+    """Hole volumes [cm^3] and mean depths [mm] of ``trenches``."""
+    return (
+        np.array([t.removed for t in trenches]) * 1e6,
+        np.array([t.mean_depth for t in trenches]) * 1000,
+    )
 
 
 def pit_measures(heights: np.ndarray, config: SandConfig, xy: np.ndarray) -> tuple[float, float]:
@@ -179,30 +247,24 @@ def press_checks(table: Table, rng: np.random.Generator, count: int, ax) -> None
     for depth_mm in (10, 20):
         offsets, _ = offsets_and_angle(rng, count)
         results = {}
+        coarse_config = box(COARSE, BOX, **SUB_CELL)
+        centre = np.array(coarse_config.box_size) / 2
+        lifted = {}
         for cell in (COARSE, FINE):
             config = box(cell, BOX, **SUB_CELL)
-            lifted = presses(config, np.full(count, depth_mm / 1000), offsets)[1]
-            centre = np.array(config.box_size) / 2
+            lifted[cell] = presses(config, np.full(count, depth_mm / 1000), offsets)[1]
             results[cell] = np.array(
-                [pit_measures(lifted[b], config, centre + offsets[b]) for b in range(count)]
+                [pit_measures(h, config, centre + offsets[b]) for b, h in enumerate(lifted[cell])]
             ) * [1e6, 1e3]
+        results["seen"] = np.array(
+            [pit_measures(block_mean(h), coarse_config, centre + offsets[b])
+             for b, h in enumerate(lifted[FINE])]
+        ) * [1e6, 1e3]  # fmt: skip
         name = f"{depth_mm} mm press, {count} offsets"
+        limit = 0.15 if depth_mm == 20 else 0.10
         for k, (what, unit) in enumerate((("pit volume", "cm^3"), ("pit mean depth", "mm"))):
-            c_vals, f_vals = results[COARSE][:, k], results[FINE][:, k]
-            s_c = spread(c_vals)
-            table.add(
-                f"{name}: {what} spread", "within 5 % of the mean",
-                f"{c_vals.min():.2f}-{c_vals.max():.2f} {unit} ({100 * s_c:.1f} %)",
-                f"{f_vals.min():.2f}-{f_vals.max():.2f} {unit} ({100 * spread(f_vals):.1f} %)",
-                s_c <= 0.05,
-            )  # fmt: skip
-            gap = c_vals.mean() / f_vals.mean() - 1
-            limit = 0.15 if depth_mm == 20 else 0.10
-            table.add(
-                f"{name}: {what}, 1 cm vs 2.5 mm", f"within {100 * limit:.0f} %",
-                f"{c_vals.mean():.2f} {unit}", f"{f_vals.mean():.2f} {unit} ({100 * gap:+.1f} %)",
-                abs(gap) <= limit,
-            )  # fmt: skip
+            offset_rows(table, name, what, unit, results[COARSE][:, k], results[FINE][:, k],
+                        results["seen"][:, k], limit)  # fmt: skip
     # depth response: every depth at the same random offsets, per offset strictly increasing
     offsets, _ = offsets_and_angle(rng, count)
     depths = np.array(PRESS_DEPTHS_MM) / 1000
@@ -234,42 +296,56 @@ def press_checks(table: Table, rng: np.random.Generator, count: int, ax) -> None
     ax.legend(fontsize=7)
 
 
+def flanks(heights: np.ndarray, config: SandConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Height profiles [m above h0] ahead of the end of the 16 cm stroke along x through the box
+    centre (the berm) and across its middle (the levee), from the crest outwards, sampled
+    every ``FLANK_STEP`` on the cells of ``config``."""
+    h = heights - config.h0
+    centre = np.array(config.box_size) / 2
+    # the stroke ends 8 cm past the centre; the tool's front face 1 cm further
+    s = np.arange(0, 0.08, FLANK_STEP)
+    front = sample(h, config, np.column_stack([centre[0] + 0.08 + s, np.full(s.size, centre[1])]))
+    side = sample(h, config, np.column_stack([np.full(s.size, centre[0]), centre[1] + s]))
+    return front[int(np.argmax(front)) :], side[int(np.argmax(side)) :]
+
+
 def berm_checks(table: Table, kept: dict, ax) -> None:
     """Berm front and levee flanks of the 10 mm strokes along x against the angle of repose."""
     t = math.tan(math.radians(THETA))
+    coarse_config = box(COARSE, BOX, **SUB_CELL)
     for depth_mm in (10,):
+        # the 2.5 mm result seen on 1 cm cells, and the 1 cm model's own sub-cells
+        seen = flanks(block_mean(kept[(depth_mm, "along x", FINE)][0].heights), coarse_config)
+        sub = flanks(kept[(depth_mm, "along x", COARSE)][0].sub_heights,
+                     coarse_config.computing_grid())  # fmt: skip
         for cell, style in ((COARSE, "o"), (FINE, "-")):
             config = box(cell, BOX, **SUB_CELL)
             trench = kept[(depth_mm, "along x", cell)][0]
-            h = trench.heights - config.h0
-            centre = np.array(config.box_size) / 2
-            # the stroke ends 8 cm past the centre; the tool's front face 1 cm further
-            ds = 0.0005
-            s = np.arange(0, 0.08, ds)
-            line = np.column_stack([centre[0] + 0.08 + s, np.full(s.size, centre[1])])
-            front = sample(h, config, line)
-            top = int(np.argmax(front))
-            front_angle = flank_angle(front[top:], ds)
-            across = np.arange(0.0, 0.08, ds)
-            points = np.column_stack([np.full(across.size, centre[0]), centre[1] + across])
-            side = sample(h, config, points)
-            crest = int(np.argmax(side))
-            levee_angle = flank_angle(side[crest:], ds)
-            berm = trench.berm
-            surcharge = math.sqrt(2 * berm * t / TOOL)  # a 30 deg wedge across the tool face
+            front, side = flanks(trench.heights, config)
+            surcharge = math.sqrt(2 * trench.berm * t / TOOL)  # a 30 deg wedge on the tool face
             x_ref, z_ref = reference_trench(depth_mm / 1000)
-            for what, angle, height, ref in (
-                ("berm front", front_angle, front[top], surcharge),
-                ("levee outer flank", levee_angle, side[crest], z_ref.max()),
+            for k, (what, profile, ref) in enumerate(
+                (("berm front", front, surcharge), ("levee outer flank", side, z_ref.max()))
             ):
+                angle = flank_angle(profile, FLANK_STEP)
+                coarse = cell == COARSE
+                sub_angle = flank_angle(sub[k], FLANK_STEP)
+                sub_cell = coarse_config.cell_size / coarse_config.subdivision * 1000
                 table.add(
                     f"{depth_mm} mm stroke, {cell * 1000:g} mm cells: {what}",
                     "30 +- 2 deg",
-                    f"{angle:.1f} deg, {height * 1000:.1f} mm tall",
+                    f"{angle:.1f} deg, {profile[0] * 1000:.1f} mm tall",
                     f"repose reference {ref * 1000:.1f} mm tall",
                     abs(angle - THETA) <= 2.0,
+                    f"{flank_angle(seen[k], FLANK_STEP):.1f} deg; the model's {sub_cell:g} mm"
+                    f" sub-cells: {sub_angle:.1f} deg"
+                    if coarse
+                    else "",
+                    abs(sub_angle - THETA) <= 2.0 if coarse else None,
                 )
-            ax.plot(s * 1000 + 80, front * 1000, style, ms=3, label=f"berm, {cell * 1000:g} mm")
+            across = np.arange(side.size) * FLANK_STEP
+            ax.plot(80 + np.arange(front.size) * FLANK_STEP * 1000, front * 1000, style, ms=3,
+                    label=f"berm, {cell * 1000:g} mm")  # fmt: skip
             ax.plot(-across * 1000, side * 1000, style, ms=3, label=f"levee, {cell * 1000:g} mm")
         ax.plot(-x_ref * 1000, z_ref * 1000, "k--", lw=1, label="levee reference")
     ax.set(xlabel="across (left) / ahead of the stroke end (right) [mm]", ylabel="height - h0 [mm]")

@@ -34,25 +34,48 @@ def egocentric(obs: dict[str, torch.Tensor], window: int) -> torch.Tensor:
     cell ``(window // 2, window // 2)``. Cells beyond the box are 0 in all three maps."""
     tool = obs["ee_mask"][:, 0]
     batch, rows, cols = tool.shape
+    # few, small operations: for one robot this runs once per decision, where each tensor
+    # operation's fixed cost outweighs its arithmetic (the sums are of whole numbers: exact)
     area = tool.sum(dim=(1, 2))
-    row_weights, col_weights = tool.sum(dim=2), tool.sum(dim=1)
-    centre_row = (row_weights * torch.arange(rows, dtype=tool.dtype)).sum(1) / area.clamp(min=1)
-    centre_col = (col_weights * torch.arange(cols, dtype=tool.dtype)).sum(1) / area.clamp(min=1)
-    outside = area == 0
-    centre_row = torch.where(outside, torch.full_like(centre_row, (rows - 1) / 2), centre_row)
-    centre_col = torch.where(outside, torch.full_like(centre_col, (cols - 1) / 2), centre_col)
+    outside = area == 0  # no tool in the box: the window is centred on the box
+    area = area.clamp(min=1)
+    centre_row = (tool.sum(dim=2) * _arange(rows, tool.dtype)).sum(1) / area
+    centre_col = (tool.sum(dim=1) * _arange(cols, tool.dtype)).sum(1) / area
+    centre_row = torch.where(outside, (rows - 1) / 2, centre_row)
+    centre_col = torch.where(outside, (cols - 1) / 2, centre_col)
     maps = torch.cat([*(obs[k] for k in EGO_CHANNELS), torch.ones_like(obs["goal_mask"])], 1)
     half = window // 2
     padded = nn.functional.pad(maps, (half, window - half, half, window - half))
-    # window cell k of a box's rows is padded row (centre - half + k) + half = centre + k
+    width = cols + window
+    # window cell k of a box's rows is padded row (centre - half + k) + half = centre + k;
     # halves round up, always (torch.round's half-to-even would move the window by a cell
     # between neighbouring tool positions of a 2-cell footprint)
-    offsets = torch.arange(window)
-    row_index = torch.floor(centre_row + 0.5).long()[:, None] + offsets
-    col_index = torch.floor(centre_col + 0.5).long()[:, None] + offsets
-    boxes = torch.arange(batch)[:, None, None]
-    shifted = padded.permute(0, 2, 3, 1)[boxes, row_index[:, :, None], col_index[:, None, :]]
-    return shifted.permute(0, 3, 1, 2)
+    top = torch.floor(centre_row + 0.5).long() * width + torch.floor(centre_col + 0.5).long()
+    index = (top[:, None, None] + _window_offsets(window, width)).expand(batch, padded.shape[1], -1)
+    shifted = padded.reshape(batch, padded.shape[1], -1).gather(2, index)
+    return shifted.reshape(batch, padded.shape[1], window, window)
+
+
+def _arange(n: int, dtype: torch.dtype) -> torch.Tensor:
+    """``0, 1, ..., n - 1`` (a constant of a traced graph, not an operation per call)."""
+    return _constant(("arange", n, dtype), lambda: torch.arange(n, dtype=dtype))
+
+
+def _window_offsets(window: int, width: int) -> torch.Tensor:
+    """``(1, window**2)`` flat offsets of a ``window x window`` block in rows of ``width``."""
+    return _constant(
+        ("window", window, width),
+        lambda: (torch.arange(window)[:, None] * width + torch.arange(window)).reshape(1, -1),
+    )
+
+
+_CONSTANTS: dict[tuple, torch.Tensor] = {}
+
+
+def _constant(key: tuple, make) -> torch.Tensor:
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = make()
+    return _CONSTANTS[key]
 
 
 def conv_stack(in_channels: int, spec: EncoderSpec, grid: tuple[int, int]) -> nn.Sequential:
