@@ -23,8 +23,9 @@ PRIVILEGED_OPTIONS = {"oracle": "oracle"}
 
 
 def display_name(method: str) -> str:
-    """How a method is shown in tables and plots: ``BCPP``, ``BCPP:TOOL_DEPTH=LOWEST``, and a
-    privileged variant named as such, ``mpc:oracle=true`` -> ``MPC (oracle)``."""
+    """How a method is shown in tables and plots: ``BCPP``, ``BCPP:TOOL_DEPTH=LOWEST``, a
+    privileged variant named as such, ``mpc:oracle=true`` -> ``MPC (oracle)``, and a policy file
+    by its name, ``rl:path=runs/a/policy.safetensors`` -> ``RL:POLICY.SAFETENSORS``."""
     from sandshape.evaluate.methods import MethodSpec
 
     spec = MethodSpec.parse(method)
@@ -33,7 +34,12 @@ def display_name(method: str) -> str:
         for key, value in spec.options
         if key in PRIVILEGED_OPTIONS and value.strip().lower() in ("true", "1", "yes", "on")
     ]
-    rest = tuple((k, v) for k, v in spec.options if k not in PRIVILEGED_OPTIONS)
+    # a policy file is named by its file name: its folders would crowd the table out
+    rest = tuple(
+        (k, Path(v).name if k == "path" else v)
+        for k, v in spec.options
+        if k not in PRIVILEGED_OPTIONS
+    )
     text = MethodSpec(spec.name, rest).label.upper()
     return text + "".join(f" ({mark})" for mark in marks)
 
@@ -96,7 +102,7 @@ def render_table(evaluation: Evaluation, title: str, episodes: np.ndarray | None
 
     # Escaped: rich would read the units "[mm]", "[steps]" as markup tags and drop them.
     table = Table(title=escape(title))
-    table.add_column("Method")
+    table.add_column("Method", overflow="fold")  # long names wrap, never cut
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]), justify="right")
     tracking = has_tracking(evaluation)
@@ -116,7 +122,7 @@ def render_tests_table(evaluation: Evaluation):
     from rich.table import Table
 
     table = Table(title=escape(f"p-values against {display_name(evaluation.methods[0])}"))
-    table.add_column("Method")
+    table.add_column("Method", overflow="fold")
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]) + " MW / Wilcoxon", justify="right")
     for row in summary_rows(evaluation)[1:]:

@@ -78,7 +78,7 @@ def render_seed_table(evaluations: list[Evaluation]):
     table = Table(
         title=escape(f"mean over seeds {seeds} ({n} paired episodes each) [per-seed range]")
     )
-    table.add_column("Method")
+    table.add_column("Method", overflow="fold")
     for metric in METRIC_NAMES:
         table.add_column(escape(METRIC_LABELS[metric]), justify="right")
     table.add_column("Re-entries / episode", justify="right")

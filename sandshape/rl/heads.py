@@ -138,6 +138,21 @@ class BinnedPolicy(nn.Module):
         state.pop("_weights", None)
         return state
 
+    def load_state_dict(self, *args: Any, **kwargs: Any) -> Any:
+        # ``assign=True`` swaps the parameter objects themselves, which the cache's version
+        # key (of the old objects) would not see
+        self._drop_frozen()
+        return super().load_state_dict(*args, **kwargs)
+
+    def _apply(self, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+        # ``.to()``, ``.double()`` and the like make new tensors that no cached graph holds
+        self._drop_frozen()
+        return super()._apply(fn, *args, **kwargs)
+
+    def _drop_frozen(self) -> None:
+        self.__dict__.pop("_frozen_cache", None)
+        self.__dict__.pop("_weights", None)
+
     def _frozen(self, tensors: dict[str, torch.Tensor]) -> Callable[..., Any]:
         """This network traced and frozen (TorchScript) for observations shaped like
         ``tensors`` (traced under the caller's oneDNN setting): the same arithmetic in the same

@@ -121,6 +121,14 @@ class RlStrategy(Strategy):
                 f"heights and runs on {env.height_source} heights",
                 stacklevel=2,
             )
+        if env.sand.model_name != trained.sand.model_name:
+            # a policy may be tried on another sand model (how it transfers is a result), but
+            # it was not trained for it and usually leaves more error there
+            warnings.warn(
+                f"policy {self.policy.path.name} was trained on sand model "
+                f"{trained.sand.model_name} and runs on sand model {env.sand.model_name}",
+                stacklevel=2,
+            )
         for name in _SAND_FIELDS:
             if tuple(np.atleast_1d(getattr(env.sand, name))) != tuple(
                 np.atleast_1d(getattr(trained.sand, name))

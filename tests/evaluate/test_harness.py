@@ -171,3 +171,23 @@ def test_tracking_error_column_only_where_a_tool_misses(small_goals):
     print_report(evaluation, console)
     assert "0.30 ± " in console.export_text()
     assert to_json(evaluation)["summary"][1]["tracking_error_mm"]["mean"] == pytest.approx(0.3)
+
+
+def test_long_method_names_wrap_in_a_narrow_terminal_instead_of_being_cut(small_goals):
+    from rich.console import Console
+
+    from sandshape.evaluate.report import display_name, print_report
+
+    assert display_name("rl:path=runs/dagger/policy.safetensors") == "RL:POLICY.SAFETENSORS"
+    assert display_name("mpc:oracle=true,samples=8") == "MPC:SAMPLES=8 (oracle)"
+    method = "rand:name_that_is_long_on_purpose=1"
+    evaluation = evaluate("bcpp", small_goals, EvalConfig(episodes=2, seed=0))
+    evaluation.results[method] = evaluation.results["bcpp"]
+    evaluation.methods.append(method)
+    console = Console(record=True, width=80)
+    print_report(evaluation, console)
+    text = console.export_text()
+    assert "…" not in text
+    # the whole name, folded over lines of the Method column
+    joined = "".join(line.split("│")[1].strip() for line in text.splitlines() if "│" in line)
+    assert display_name(method) in joined

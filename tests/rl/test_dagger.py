@@ -107,6 +107,15 @@ def test_decide_runs_a_frozen_graph_bit_for_bit_and_follows_the_weights():
     np.testing.assert_array_equal(after, eager_decide(policy, obs)[1].astype(np.float64))
     copy = pickle.loads(pickle.dumps(policy))
     np.testing.assert_array_equal(copy.decide(obs)[1], after)
+    # weights loaded by swapping the parameter objects (no in-place change to see): rebuilt
+    torch.manual_seed(2)
+    other = BinnedPolicy(observation_space(EnvConfig()), TINY_ENCODER, (16,), HeadSpec()).eval()
+    policy.load_state_dict(other.state_dict(), assign=True)
+    np.testing.assert_array_equal(policy.decide(obs)[1], other.decide(obs)[1])
+    assert not np.array_equal(policy.decide(obs)[1], after)
+    # converted to float64 and back: new tensors, rebuilt (the same answer)
+    policy.double().float()
+    np.testing.assert_array_equal(policy.decide(obs)[1], other.decide(obs)[1])
 
 
 def test_stop_rule_is_absorbing_and_keeps_the_reserve():

@@ -67,6 +67,13 @@ def test_a_policy_trained_on_privileged_heights_runs_on_reconstructed_ones_with_
     assert result["execution_steps"] >= 0
 
 
+def test_a_policy_runs_on_another_sand_model_with_a_warning(policy_path, small_goals):
+    strategy = RlStrategy(RlConfig(path=str(policy_path)))
+    v3 = EnvConfig(sand=EnvConfig().sand.with_model("v3"))
+    with pytest.warns(UserWarning, match="trained on sand model v2 and runs on sand model v3"):
+        validate(strategy, small_goals, v3, 1, 0)
+
+
 def test_missing_shipped_policy_is_one_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(rl_strategy, "DEFAULT_POLICY", tmp_path / "none.safetensors")
     with pytest.raises(PolicyFileError, match="no trained policy is shipped"):
