@@ -13,6 +13,7 @@ from sandshape.commands import (
     EXIT_TERMINATED,
     height_source_option,
     robot_option,
+    sand_model_option,
     user_errors,
 )
 from sandshape.errors import ConfigError
@@ -91,6 +92,7 @@ def train(
     ),
     height_source: str = height_source_option(" in training", default=None),
     robot: str = robot_option(" in training", default=None),
+    sand_model: str = sand_model_option(default=None),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar."),
 ) -> None:
     """Train a policy; validation on held-out training goals, checkpoints, Ctrl-C saves."""
@@ -147,6 +149,7 @@ def train(
             eval_episodes=eval_episodes,
             height_source=height_source,
             robot=robot,
+            sand_model=sand_model,
         )
     elif recipe != "rl":
         raise ConfigError(f"unknown recipe {recipe!r}; choose from rl, dagger")
@@ -169,6 +172,7 @@ def train(
             eval_episodes=eval_episodes,
             height_source=height_source,
             robot=robot,
+            sand_model=sand_model,
         )
         trainer = Trainer(config, out, **run_options)
     result = trainer.run()

@@ -312,6 +312,8 @@ class TrainConfig:
         "reconstructed:noise=on" (``EnvConfig.height_source`` and its options).
     robot : str
         What moves the tool, with its options: "kinematic" or e.g. "ur5e:kp=300".
+    sand_model : str
+        The sand model trained on (``"v2"``, ``"v3"``; ``SandConfig.of``).
     observation : str
         The map beside the masks: "height_diff" or "depth_image" (ABL-IMG; needs a
         reconstructed height source, whose camera takes the image).
@@ -353,6 +355,7 @@ class TrainConfig:
     eval_episodes: int = 100
     height_source: str = "privileged"
     robot: str = "kinematic"
+    sand_model: str = "v2"
     val_fraction: float = 0.1
     observation: str = "height_diff"
 
@@ -404,12 +407,13 @@ class TrainConfig:
 
     def env_config(self) -> EnvConfig:
         """The environment this run trains in."""
-        return EnvConfig(
+        env = EnvConfig(
             reward=RewardConfig(shaping=self.reward, movement=self.movement),
             height_source=self.height_source,
             robot=self.robot,
             observation=self.observation,
         )
+        return replace(env, sand=env.sand.with_model(self.sand_model))
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

@@ -6,7 +6,7 @@ A frozen dataclass of plain values, so that it round-trips through a run's ``con
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from sandshape.env.config import EnvConfig
@@ -92,6 +92,8 @@ class DaggerConfig:
         Share of the training goals held out for validation.
     height_source, robot : str
         What the learner observes and what moves the tool (``EnvConfig`` names and options).
+    sand_model : str
+        The sand model trained on (``"v2"``, ``"v3"``; ``SandConfig.of``).
     torch_threads : int
         Intra-op threads of torch.
     """
@@ -119,6 +121,7 @@ class DaggerConfig:
     val_fraction: float = 0.1
     height_source: str = "privileged"
     robot: str = "kinematic"
+    sand_model: str = "v2"
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
@@ -141,7 +144,8 @@ class DaggerConfig:
 
     def env_config(self) -> EnvConfig:
         """The environment the policy learns in (its reward settings are unused)."""
-        return EnvConfig(height_source=self.height_source, robot=self.robot)
+        env = EnvConfig(height_source=self.height_source, robot=self.robot)
+        return replace(env, sand=env.sand.with_model(self.sand_model))
 
     def round_episodes(self, round_index: int) -> int:
         """Planned episodes of a round, in whole batches of ``envs``."""

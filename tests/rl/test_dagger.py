@@ -330,6 +330,43 @@ def test_reconstructed_heights_train_with_the_same_recipe(small_goals, tmp_path)
     )
 
 
+def test_the_sand_model_trained_on_is_an_option_of_both_recipes(tmp_path):
+    from sandshape.rl.config import TrainConfig
+
+    for config in (DaggerConfig(sand_model="v3"), TrainConfig(sand_model="v3")):
+        assert config.env_config().sand.model_name == "v3"
+    assert DaggerConfig().env_config().sand.model_name == "v2"
+    # a run saved before the option resumes on v2, as it did
+    data = DaggerConfig().to_dict()
+    del data["sand_model"]
+    assert DaggerConfig.from_dict(data).env_config().sand.model_name == "v2"
+    with pytest.raises(ConfigError, match="sand model must be one of"):
+        DaggerConfig(sand_model="v9")
+    result = CliRunner().invoke(
+        app, ["train", "--recipe", "dagger", "--sand", "v9", "--out", str(tmp_path / "r")]
+    )
+    assert result.exit_code != 0 and "sand model must be one of" in result.output
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.slow
+def test_a_policy_trained_on_v3_records_it_and_runs_there_without_a_warning(
+    small_goals, tmp_path
+):
+    import warnings
+
+    from sandshape.rl.validation import validate
+
+    config = smoke_config(sand_model="v3", rounds=1, eval_episodes=1)
+    DaggerTrainer(config, tmp_path, goals=small_goals, progress=False).run()
+    policy = load_policy(tmp_path / "policy.safetensors")
+    assert policy.spec.env_config.sand.model_name == "v3"
+    strategy = RlStrategy(RlConfig(path=str(tmp_path / "policy.safetensors")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        validate(strategy, small_goals, config.env_config(), 1, 0)
+
+
 def test_stop_threshold_and_the_weight_of_stop_states():
     with pytest.raises(ConfigError, match="stop_threshold"):
         RlConfig(stop_threshold=1.5)
