@@ -77,6 +77,24 @@ def lift_actions(ee_pos_norm: np.ndarray, env: EnvConfig) -> np.ndarray:
     return LIFT[None, :] * lift[:, None]
 
 
+def shipped_policies_for(env: EnvConfig) -> list[str]:
+    """Paths of the shipped policy files trained on ``env``'s sand model and height source."""
+    from sandshape.rl.errors import PolicyFileError
+    from sandshape.rl.policy_file import read_header
+    from sandshape.sim import SandConfig
+
+    found = []
+    for path in sorted(DEFAULT_POLICY.parent.glob("*.safetensors")):
+        try:
+            trained = read_header(path)["env_config"]
+            model = SandConfig.from_record(trained["sand"]).model_name
+        except (PolicyFileError, ConfigError, KeyError, TypeError):
+            continue  # a file this version cannot read offers nothing here
+        if model == env.sand.model_name and trained.get("height_source") == env.height_source:
+            found.append(str(path))
+    return found
+
+
 class RlStrategy(Strategy):
     """A trained policy (``sandshape train``) as a strategy for the harness.
 
@@ -124,9 +142,11 @@ class RlStrategy(Strategy):
         if env.sand.model_name != trained.sand.model_name:
             # a policy may be tried on another sand model (how it transfers is a result), but
             # it was not trained for it and usually leaves more error there
+            fitting = shipped_policies_for(env)
+            hint = f"; trained for it: {', '.join(fitting)} (rl:path=FILE)" if fitting else ""
             warnings.warn(
                 f"policy {self.policy.path.name} was trained on sand model "
-                f"{trained.sand.model_name} and runs on sand model {env.sand.model_name}",
+                f"{trained.sand.model_name} and runs on sand model {env.sand.model_name}{hint}",
                 stacklevel=2,
             )
         for name in _SAND_FIELDS:

@@ -350,9 +350,7 @@ def test_the_sand_model_trained_on_is_an_option_of_both_recipes(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_policy_trained_on_v3_records_it_and_runs_there_without_a_warning(
-    small_goals, tmp_path
-):
+def test_a_policy_trained_on_v3_records_it_and_runs_there_without_a_warning(small_goals, tmp_path):
     import warnings
 
     from sandshape.rl.validation import validate

@@ -74,6 +74,24 @@ def test_a_policy_runs_on_another_sand_model_with_a_warning(policy_path, small_g
         validate(strategy, small_goals, v3, 1, 0)
 
 
+def test_the_warning_names_the_shipped_policies_of_the_other_sand_model(
+    policy_path, small_goals, tmp_path, monkeypatch
+):
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    v3 = EnvConfig(sand=EnvConfig().sand.with_model("v3"))
+    torch.manual_seed(1)
+    spec = replace(spec_of(), env_config=v3)
+    for_v3 = save_policy(shipped / "for_v3.safetensors", build_actor(spec), spec, {"steps": 1})
+    (shipped / "broken.safetensors").write_bytes(b"not a policy")
+    monkeypatch.setattr(rl_strategy, "DEFAULT_POLICY", shipped / "default.safetensors")
+    assert rl_strategy.shipped_policies_for(v3) == [str(for_v3)]
+    assert rl_strategy.shipped_policies_for(EnvConfig()) == []
+    strategy = RlStrategy(RlConfig(path=str(policy_path)))
+    with pytest.warns(UserWarning, match="trained for it: .*for_v3.safetensors"):
+        validate(strategy, small_goals, v3, 1, 0)
+
+
 def test_missing_shipped_policy_is_one_clear_error(tmp_path, monkeypatch):
     monkeypatch.setattr(rl_strategy, "DEFAULT_POLICY", tmp_path / "none.safetensors")
     with pytest.raises(PolicyFileError, match="no trained policy is shipped"):
