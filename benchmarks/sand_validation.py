@@ -318,6 +318,8 @@ def berm_checks(table: Table, kept: dict, ax) -> None:
         seen = flanks(block_mean(kept[(depth_mm, "along x", FINE)][0].heights), coarse_config)
         sub = flanks(kept[(depth_mm, "along x", COARSE)][0].sub_heights,
                      coarse_config.computing_grid())  # fmt: skip
+        sub_angles = [flank_angle(profile, FLANK_STEP) for profile in sub]
+        sub_cell = coarse_config.cell_size / coarse_config.subdivision * 1000  # mm
         for cell, style in ((COARSE, "o"), (FINE, "-")):
             config = box(cell, BOX, **SUB_CELL)
             trench = kept[(depth_mm, "along x", cell)][0]
@@ -329,8 +331,6 @@ def berm_checks(table: Table, kept: dict, ax) -> None:
             ):
                 angle = flank_angle(profile, FLANK_STEP)
                 coarse = cell == COARSE
-                sub_angle = flank_angle(sub[k], FLANK_STEP)
-                sub_cell = coarse_config.cell_size / coarse_config.subdivision * 1000
                 table.add(
                     f"{depth_mm} mm stroke, {cell * 1000:g} mm cells: {what}",
                     "30 +- 2 deg",
@@ -338,10 +338,10 @@ def berm_checks(table: Table, kept: dict, ax) -> None:
                     f"repose reference {ref * 1000:.1f} mm tall",
                     abs(angle - THETA) <= 2.0,
                     f"{flank_angle(seen[k], FLANK_STEP):.1f} deg; the model's {sub_cell:g} mm"
-                    f" sub-cells: {sub_angle:.1f} deg"
+                    f" sub-cells: {sub_angles[k]:.1f} deg"
                     if coarse
                     else "",
-                    abs(sub_angle - THETA) <= 2.0 if coarse else None,
+                    abs(sub_angles[k] - THETA) <= 2.0 if coarse else None,
                 )
             across = np.arange(side.size) * FLANK_STEP
             ax.plot(80 + np.arange(front.size) * FLANK_STEP * 1000, front * 1000, style, ms=3,

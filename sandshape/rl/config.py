@@ -13,6 +13,7 @@ from typing import Any
 from sandshape.env.config import EnvConfig, RewardConfig, ShapingReward
 from sandshape.errors import ConfigError
 from sandshape.rl.algos import algorithm
+from sandshape.sim import SandConfig
 
 #: Encoder structures (:attr:`EncoderSpec.kind`).
 ENCODER_KINDS = ("gated", "cnn", "img")
@@ -407,13 +408,13 @@ class TrainConfig:
 
     def env_config(self) -> EnvConfig:
         """The environment this run trains in."""
-        env = EnvConfig(
+        return EnvConfig(
             reward=RewardConfig(shaping=self.reward, movement=self.movement),
             height_source=self.height_source,
             robot=self.robot,
             observation=self.observation,
+            sand=SandConfig.of(self.sand_model),
         )
-        return replace(env, sand=env.sand.with_model(self.sand_model))
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

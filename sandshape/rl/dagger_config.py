@@ -6,13 +6,14 @@ A frozen dataclass of plain values, so that it round-trips through a run's ``con
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from sandshape.env.config import EnvConfig
 from sandshape.errors import ConfigError
 from sandshape.rl.config import check_fields, encoder_spec
 from sandshape.rl.heads import HeadSpec
+from sandshape.sim import SandConfig
 
 RECIPE = "dagger"
 """The recipe's name (``sandshape train --recipe dagger``), recorded in config and policy files."""
@@ -144,8 +145,11 @@ class DaggerConfig:
 
     def env_config(self) -> EnvConfig:
         """The environment the policy learns in (its reward settings are unused)."""
-        env = EnvConfig(height_source=self.height_source, robot=self.robot)
-        return replace(env, sand=env.sand.with_model(self.sand_model))
+        return EnvConfig(
+            height_source=self.height_source,
+            robot=self.robot,
+            sand=SandConfig.of(self.sand_model),
+        )
 
     def round_episodes(self, round_index: int) -> int:
         """Planned episodes of a round, in whole batches of ``envs``."""

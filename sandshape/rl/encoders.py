@@ -8,6 +8,7 @@ whose 8 x 8 / stride 4 stem leaves nothing of a 32 x 32 map; these extractors ar
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import torch
@@ -56,26 +57,16 @@ def egocentric(obs: dict[str, torch.Tensor], window: int) -> torch.Tensor:
     return shifted.reshape(batch, padded.shape[1], window, window)
 
 
+@functools.cache
 def _arange(n: int, dtype: torch.dtype) -> torch.Tensor:
     """``0, 1, ..., n - 1`` (a constant of a traced graph, not an operation per call)."""
-    return _constant(("arange", n, dtype), lambda: torch.arange(n, dtype=dtype))
+    return torch.arange(n, dtype=dtype)
 
 
+@functools.cache
 def _window_offsets(window: int, width: int) -> torch.Tensor:
     """``(1, window**2)`` flat offsets of a ``window x window`` block in rows of ``width``."""
-    return _constant(
-        ("window", window, width),
-        lambda: (torch.arange(window)[:, None] * width + torch.arange(window)).reshape(1, -1),
-    )
-
-
-_CONSTANTS: dict[tuple, torch.Tensor] = {}
-
-
-def _constant(key: tuple, make) -> torch.Tensor:
-    if key not in _CONSTANTS:
-        _CONSTANTS[key] = make()
-    return _CONSTANTS[key]
+    return (torch.arange(window)[:, None] * width + torch.arange(window)).reshape(1, -1)
 
 
 def conv_stack(in_channels: int, spec: EncoderSpec, grid: tuple[int, int]) -> nn.Sequential:

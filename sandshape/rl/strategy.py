@@ -17,7 +17,6 @@ DEFAULT_POLICY = Path(__file__).resolve().parent / "policies" / "default.safeten
 """The shipped default policy (``--method rl``): the dagger recipe's, cloned from MPC."""
 TD3_POLICY = DEFAULT_POLICY.with_name("td3_bcpp.safetensors")
 """The earlier default: TD3 fine-tuned from B-CPP demonstrations (an SB3 actor, no stop head)."""
-"""The policy shipped with sandshape (``--method rl``)."""
 
 
 @dataclass(frozen=True)
