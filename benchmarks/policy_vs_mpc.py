@@ -5,7 +5,8 @@ stays untouched), each in batches of ``--batch`` episodes, taking turns batch by
 shared machine's speed drifts by a fifth within minutes; interleaved, both see the same drift),
 and only their ``act`` calls are timed (the environment's own step is not inference).
 Printed per method: decision time per episode [ms] (total ``act`` time / episodes), Height Diff
-and Execution; then the ratio.
+and Execution; then the ratio. In batches of at most 16, a binned policy runs twice: as shipped
+(NumPy decisions) and with its torch graph (the earlier path), the baseline of that change.
 Target: the policy at least 20 x faster per episode than MPC.
 
     python benchmarks/policy_vs_mpc.py [--policy FILE] [--episodes 20] [--batch 1]
@@ -29,6 +30,7 @@ from sandshape.commands.goal_choice import load_goals
 from sandshape.env.config import EnvConfig
 from sandshape.episodes import episode_batch, episode_metrics, rollout
 from sandshape.planners.mpc import MpcStrategy
+from sandshape.rl.heads import SERIAL_BATCH
 from sandshape.rl.strategy import DEFAULT_POLICY, RlConfig, RlStrategy
 
 
@@ -95,10 +97,13 @@ def main() -> None:
     print(f"goals: {described}; {args.episodes} episodes in batches of {args.batch}")
     print(f"load: {os.getloadavg()[0]:.2f} (1-min average) on {os.cpu_count()} cores")
     config = RlConfig(path=str(args.policy), stop_threshold=args.stop_threshold)
-    strategies = {
-        f"policy {args.policy.name}": (timed(RlStrategy)(config), "rl"),
-        "MPC (default)": (timed(MpcStrategy)(), "mpc"),
-    }
+    policy = timed(RlStrategy)(config)
+    strategies = {f"policy {args.policy.name}": (policy, "rl")}
+    if hasattr(policy.policy.actor, "numpy_inference") and args.batch <= SERIAL_BATCH:
+        torch_graph = timed(RlStrategy)(config)
+        torch_graph.policy.actor.numpy_inference = False
+        strategies["policy, torch graph"] = (torch_graph, "rl")
+    strategies["MPC (default)"] = (timed(MpcStrategy)(), "mpc")
     # warm-up: compilation, allocations, the first forward pass
     run_interleaved(strategies, goals, episodes[:1], env, 1)
     rows = run_interleaved(strategies, goals, episodes, env, args.batch)
@@ -107,7 +112,10 @@ def main() -> None:
             f"{name:>32}: {1e3 * seconds:8.1f} ms of decisions per episode | Height Diff "
             f"{diff:.2f} mm | Execution {steps:.1f} steps"
         )
-    (policy_s, *_), (mpc_s, *_) = rows.values()
+    policy_s, mpc_s = rows[f"policy {args.policy.name}"][0], rows["MPC (default)"][0]
+    if "policy, torch graph" in rows:
+        gain = rows["policy, torch graph"][0] / policy_s
+        print(f"NumPy decisions against the torch graph: {gain:.2f} x")
     speedup = mpc_s / max(policy_s, 1e-12)
     print(
         f"policy_ms_per_episode={1e3 * policy_s:.1f} mpc_ms_per_episode={1e3 * mpc_s:.1f} "

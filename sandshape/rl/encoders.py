@@ -104,6 +104,7 @@ class MapEncoder(BaseFeaturesExtractor):
         spec = spec if isinstance(spec, EncoderSpec) else EncoderSpec(**spec)
         super().__init__(observation_space, spec.features_dim)
         self.spec = spec
+        self.observation_shapes = {k: tuple(v.shape) for k, v in observation_space.spaces.items()}
         grid = tuple(observation_space["goal_mask"].shape[-2:])
         map_width = spec.map_features
         if spec.kind == "img":

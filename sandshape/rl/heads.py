@@ -82,7 +82,14 @@ class BinnedPolicy(nn.Module):
         Hidden layers between the encoder and the outputs.
     head : HeadSpec
         Bins and label width.
+
+    Attributes
+    ----------
+    numpy_inference : bool
+        Small batches decide in NumPy (default True); False keeps them in torch (to compare).
     """
+
+    numpy_inference = True
 
     def __init__(
         self,
@@ -112,7 +119,19 @@ class BinnedPolicy(nn.Module):
 
     def decide(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Most probable bin of each axis ``(B, 3)`` in [-1, 1] and the stop probability
-        ``(B,)`` for a batched observation, one forward pass."""
+        ``(B,)`` for a batched observation, one forward pass.
+
+        Batches of at most :data:`SERIAL_BATCH` (one robot, a few boxes) run the network in
+        NumPy (:class:`~sandshape.rl.numpy_forward.NumpyPolicy`: equal to float32 rounding, at
+        about half the cost per decision); larger ones a frozen TorchScript graph."""
+        if self.numpy_inference and len(obs["ee_pos"]) <= SERIAL_BATCH:
+            numpy_policy = self._numpy_policy()
+            if numpy_policy is not None:
+                logits, stop = numpy_policy(obs)
+                # the bins' float32 values, as the torch path's ``bin_values``
+                values = self.head_spec.centres().astype(np.float32).astype(np.float64)
+                actions = values[logits.argmax(axis=-1)]
+                return actions, 1.0 / (1.0 + np.exp(-stop.astype(np.float64)))
         tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
         threads, onednn = torch.get_num_threads(), torch.backends.mkldnn.enabled
         if len(tensors["ee_pos"]) <= SERIAL_BATCH:
@@ -134,8 +153,8 @@ class BinnedPolicy(nn.Module):
     def __getstate__(self) -> dict[str, Any]:
         # the frozen graphs are a cache of this process (and do not pickle): copies rebuild them
         state = self.__dict__.copy()
-        state.pop("_frozen_cache", None)
-        state.pop("_weights", None)
+        for cached in _CACHES:
+            state.pop(cached, None)
         return state
 
     def load_state_dict(self, *args: Any, **kwargs: Any) -> Any:
@@ -150,8 +169,30 @@ class BinnedPolicy(nn.Module):
         return super()._apply(fn, *args, **kwargs)
 
     def _drop_frozen(self) -> None:
-        self.__dict__.pop("_frozen_cache", None)
-        self.__dict__.pop("_weights", None)
+        for cached in _CACHES:
+            self.__dict__.pop(cached, None)
+
+    def _weights_version(self) -> tuple[int, ...]:
+        """Changes whenever a weight is changed in place (training refits them in place)."""
+        if "_weights" not in self.__dict__:
+            # walking the module tree costs as much as a small forward pass: once
+            self.__dict__["_weights"] = list(self.parameters())
+        return tuple(p._version for p in self.__dict__["_weights"])
+
+    def _numpy_policy(self) -> Any:
+        """This network in NumPy, rebuilt when the weights change; None for a network it has
+        no layers for (then torch runs it)."""
+        from sandshape.rl.numpy_forward import NumpyPolicy
+
+        version = self._weights_version()
+        cached = self.__dict__.get("_numpy")
+        if cached is None or cached[0] != version:
+            try:
+                cached = (version, NumpyPolicy(self))
+            except NotImplementedError:
+                cached = (version, None)
+            self.__dict__["_numpy"] = cached
+        return cached[1]
 
     def _frozen(self, tensors: dict[str, torch.Tensor]) -> Callable[..., Any]:
         """This network traced and frozen (TorchScript) for observations shaped like
@@ -161,13 +202,7 @@ class BinnedPolicy(nn.Module):
         Rebuilt when the weights change (training refits them in place) or the shapes do; the
         eager network where TorchScript is unavailable (it is deprecated in recent torch)."""
         names = sorted(tensors)
-        if "_weights" not in self.__dict__:
-            # walking the module tree costs as much as a small forward pass: once
-            self.__dict__["_weights"] = list(self.parameters())
-        key = (
-            tuple((k, tuple(tensors[k].shape)) for k in names),
-            tuple(p._version for p in self.__dict__["_weights"]),
-        )
+        key = (tuple((k, tuple(tensors[k].shape)) for k in names), self._weights_version())
         cache = self.__dict__.setdefault("_frozen_cache", {})
         if key not in cache:
             if len(cache) >= MAX_FROZEN:
@@ -189,9 +224,13 @@ class BinnedPolicy(nn.Module):
 
 
 SERIAL_BATCH = 16
-"""Batches up to this size (one robot, a few boxes) run their forward pass on one thread and
-without oneDNN (about half the time of one oneDNN call there; the results differ from a large
-batch's in the last bits, as an eager pass's of different batch sizes already do)."""
+"""Batches up to this size (one robot, a few boxes) run their forward pass in NumPy, or where it
+has no layers for the network, in torch on one thread and without oneDNN (about half the time
+of one oneDNN call there). The results differ from a large batch's in the last bits, as an
+eager pass's of different batch sizes already do."""
+
+_CACHES = ("_frozen_cache", "_weights", "_numpy")
+"""Per-process caches of a policy (dropped from pickles and when the weights are replaced)."""
 
 MAX_FROZEN = 8
 """Most frozen graphs a policy keeps (one per observation shape: batch sizes differ between

@@ -84,10 +84,19 @@ def eager_decide(policy: BinnedPolicy, obs: dict[str, np.ndarray]):
 def test_decide_runs_a_frozen_graph_bit_for_bit_and_follows_the_weights():
     """decide's frozen TorchScript graph gives the eager network's answer exactly, at every
     batch size, is rebuilt when an optimiser step changes the weights, and is dropped (not
-    pickled) when the policy is copied."""
+    pickled) when the policy is copied. (Small batches decide in NumPy unless told not to:
+    tests/rl/test_numpy_forward.py.)"""
+    torch.manual_seed(1)
+    BinnedPolicy.numpy_inference = False  # the class default, for the pickled copy too
+    try:
+        _check_frozen_graph()
+    finally:
+        BinnedPolicy.numpy_inference = True
+
+
+def _check_frozen_graph():
     import pickle
 
-    torch.manual_seed(1)
     policy = BinnedPolicy(observation_space(EnvConfig()), TINY_ENCODER, (16,), HeadSpec()).eval()
     for batch in (1, 3, SERIAL_BATCH + 1):
         obs = numpy_obs(batch, seed=batch)
