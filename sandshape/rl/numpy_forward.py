@@ -3,9 +3,10 @@
 For one observation, the torch network's forward pass is some 40 tensor operations whose
 arithmetic is tiny (about two million multiply-adds) and whose dispatch is not: each one runs
 through a large stack of code that, on a real robot's loop, has been pushed out of the caches by
-the simulator or the planner since the last decision. Measured cold (after other work), the
-traced and frozen TorchScript graph takes about 1.2 ms per decision, with the weights already in
-cache; NumPy's few calls on the same arithmetic take about 0.5 ms. The network here is the same
+the simulator or the planner since the last decision. Measured cold (after other work), a
+decision through the traced and frozen TorchScript graph takes about 1.2 ms, even with the
+weights in cache; NumPy's dozen calls on the same arithmetic take about 0.8 ms (0.6 and 0.36 ms
+in a tight loop). The network here is the same
 one, read from the module's weights: convolutions are one gather (im2col, indices built once)
 and one matrix product each, activations stay channels-last so no layer transposes, and the
 result equals the torch pass to float32 rounding (about 1e-5 on the logits), the same order of
