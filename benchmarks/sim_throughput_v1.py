@@ -10,8 +10,13 @@ present) into a temporary package, runs it, and the models named by ``--model``,
 random walks as ``sim_throughput.py`` (same seed, same moves), and divides their rates per
 CPU-second by the reference's on the first ``--reference-episodes`` B = 1 walks.
 
+``--breakdown`` adds two cut-down copies of v3 on the same walks, to show what its settling
+costs: without the isotropic 2 x 2 quads, and with every settling cut to one sweep (the
+sand is then left unsettled: a bound on what a faster settling algorithm could buy, not a
+model).
+
 Usage: ``python benchmarks/sim_throughput_v1.py [--model v2 v3] [--reference-episodes 10]
-[--episodes-b1 100] [--episodes-b256 5] [--seed 0]``. The last line is
+[--episodes-b1 100] [--episodes-b256 5] [--seed 0] [--breakdown]``. The last line is
 ``v1_ratio_b1=<x> v1_ratio_b256=<y>`` (per CPU-second).
 """
 
@@ -58,6 +63,7 @@ def main() -> None:
     parser.add_argument("--episodes-b1", type=int, default=100)
     parser.add_argument("--episodes-b256", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--breakdown", action="store_true", help="also v3 with less settling")
     args = parser.parse_args()
     if not 1 <= args.reference_episodes <= args.episodes_b1:
         parser.error("--reference-episodes must lie between 1 and --episodes-b1")
@@ -69,6 +75,9 @@ def main() -> None:
         v1.SandSim.unconverged = lambda self: np.zeros(1, dtype=np.int64)  # v1 had no counter
         models = {"v1": (v1.SandConfig(), v1.SandSim)}
         models |= {name: (SandConfig.of(name), SandSim) for name in args.model}
+        if args.breakdown:
+            models["v3 without quads"] = (SandConfig.v3(isotropic_settling=False), SandSim)
+            models["v3, one sweep per settling"] = (SandConfig.v3(relax_max_iter=1), SandSim)
         timings = {}
         for name, (config, simulator) in models.items():
             bench.SandSim = simulator  # time_sandshape builds its simulator by this name
