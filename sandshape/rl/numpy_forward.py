@@ -208,7 +208,8 @@ class NumpyPolicy:
             self.surface = sequential(encoder.surface, (len(MAP_KEYS), *grid[1:]))
             self.goal = None
         window = self.spec.ego_window
-        self.ego = sequential(encoder.ego, (3, window, window)) if window else None
+        channels = len(EGO_CHANNELS) + 1  # and the inside-the-box mask
+        self.ego = sequential(encoder.ego, (channels, window, window)) if window else None
         self.ee = sequential(encoder.ee)
         self.project = sequential(encoder.project)
         self.mlp = sequential(policy.mlp)
