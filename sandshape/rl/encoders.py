@@ -27,6 +27,13 @@ VECTOR_KEYS = ("ee_pos", "ee_pos_prev")
 
 EGO_CHANNELS = ("height_diff", "goal_mask")
 
+BRANCH_KEYS: dict[str, dict[str, tuple[str, ...]]] = {
+    "gated": {"surface": ("height_diff", "ee_mask"), "goal": ("goal_mask",)},
+    "cnn": {"surface": MAP_KEYS},
+    "img": {"surface": (DEPTH_KEY,), "goal": MASKS},
+}
+"""Per encoder kind, the observation maps each box branch reads, stacked as its channels."""
+
 
 def egocentric(obs: dict[str, torch.Tensor], window: int) -> torch.Tensor:
     """``(B, 3, window, window)``: the height difference, the goal mask and an inside-the-box
@@ -105,23 +112,18 @@ class MapEncoder(BaseFeaturesExtractor):
         super().__init__(observation_space, spec.features_dim)
         self.spec = spec
         self.observation_shapes = {k: tuple(v.shape) for k, v in observation_space.spaces.items()}
-        grid = tuple(observation_space["goal_mask"].shape[-2:])
         map_width = spec.map_features
         if spec.kind == "img":
             if DEPTH_KEY not in observation_space.spaces:
                 raise ConfigError("the img encoder needs the depth_image observation")
-            image = tuple(observation_space[DEPTH_KEY].shape[-2:])
-            self.surface = conv_stack(1, spec, image)
-            self.goal = conv_stack(2, spec, grid)
             map_width = 2 * spec.map_features
         elif "height_diff" not in observation_space.spaces:
             raise ConfigError(f"the {spec.kind} encoder needs the height_diff observation")
-        elif spec.kind == "gated":
-            self.surface = conv_stack(2, spec, grid)
-            self.goal = conv_stack(1, spec, grid)
-        else:
-            self.surface = conv_stack(3, spec, grid)
-            self.goal = None
+        branches = BRANCH_KEYS[spec.kind]
+        surface, goal = branches["surface"], branches.get("goal")
+        size = {k: shape[-2:] for k, shape in self.observation_shapes.items()}
+        self.surface = conv_stack(len(surface), spec, size[surface[0]])
+        self.goal = conv_stack(len(goal), spec, size[goal[0]]) if goal else None
         self.ego = None
         if spec.ego_window:
             window = (spec.ego_window, spec.ego_window)
@@ -147,13 +149,14 @@ class MapEncoder(BaseFeaturesExtractor):
         return torch.cat([features, self.ego(window)], dim=1)
 
     def _box_features(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        if self.spec.kind == "img":
-            masks = torch.cat([obs[k] for k in MASKS], dim=1)
-            return torch.cat([self.surface(obs[DEPTH_KEY]), self.goal(masks)], dim=1)
+        branches = BRANCH_KEYS[self.spec.kind]
+        surface = self.surface(_channels(obs, branches["surface"]))
         if self.goal is None:
-            return self.surface(torch.cat([obs[k] for k in MAP_KEYS], dim=1))
-        surface = self.surface(torch.cat([obs["height_diff"], obs["ee_mask"]], dim=1))
-        gate = torch.sigmoid(self.goal(obs["goal_mask"]))
+            return surface
+        goal = self.goal(_channels(obs, branches["goal"]))
+        if self.spec.kind == "img":
+            return torch.cat([surface, goal], dim=1)
+        gate = torch.sigmoid(goal)
         self.last_gate = gate.detach()
         return surface * gate
 
@@ -163,6 +166,11 @@ class MapEncoder(BaseFeaturesExtractor):
             vectors.append(self.spec.velocity_gain * (obs["ee_pos"] - obs["ee_pos_prev"]))
         ee = self.ee(torch.cat(vectors, dim=1))
         return self.project(torch.cat([self.map_features(obs), ee], dim=1))
+
+
+def _channels(obs: dict[str, torch.Tensor], keys: tuple[str, ...]) -> torch.Tensor:
+    """The maps ``keys`` stacked as channels (one map as it is: no copy)."""
+    return obs[keys[0]] if len(keys) == 1 else torch.cat([obs[k] for k in keys], dim=1)
 
 
 def policy_kwargs(spec: EncoderSpec, algo: str, net_arch: tuple[int, ...], **extra: Any) -> dict:

@@ -24,6 +24,7 @@ from torch import nn
 from sandshape.errors import ConfigError
 from sandshape.rl.config import EncoderSpec
 from sandshape.rl.encoders import MapEncoder
+from sandshape.rl.numpy_forward import NumpyPolicy, sigmoid
 
 MAX_BINS = 201
 
@@ -128,10 +129,8 @@ class BinnedPolicy(nn.Module):
             numpy_policy = self._numpy_policy()
             if numpy_policy is not None:
                 logits, stop = numpy_policy(obs)
-                # the bins' float32 values, as the torch path's ``bin_values``
-                values = self.head_spec.centres().astype(np.float32).astype(np.float64)
-                actions = values[logits.argmax(axis=-1)]
-                return actions, 1.0 / (1.0 + np.exp(-stop.astype(np.float64)))
+                actions = self.bin_values.numpy()[logits.argmax(axis=-1)]
+                return actions.astype(np.float64), sigmoid(stop.astype(np.float64))
         tensors = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)) for k, v in obs.items()}
         threads, onednn = torch.get_num_threads(), torch.backends.mkldnn.enabled
         if len(tensors["ee_pos"]) <= SERIAL_BATCH:
@@ -182,8 +181,6 @@ class BinnedPolicy(nn.Module):
     def _numpy_policy(self) -> Any:
         """This network in NumPy, rebuilt when the weights change; None for a network it has
         no layers for (then torch runs it)."""
-        from sandshape.rl.numpy_forward import NumpyPolicy
-
         version = self._weights_version()
         cached = self.__dict__.get("_numpy")
         if cached is None or cached[0] != version:

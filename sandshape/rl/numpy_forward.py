@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 from torch import nn
 
-from sandshape.rl.encoders import DEPTH_KEY, EGO_CHANNELS, MAP_KEYS, MASKS, VECTOR_KEYS
+from sandshape.rl.encoders import BRANCH_KEYS, EGO_CHANNELS, VECTOR_KEYS
 
 Array = np.ndarray
 Layer = Callable[[Array], Array]
@@ -180,7 +180,8 @@ def egocentric(obs: dict[str, Array], window: int) -> Array:
     return windows.reshape(batch, -1, window, window)
 
 
-def _sigmoid(x: Array) -> Array:
+def sigmoid(x: Array) -> Array:
+    """The logistic function (float32 in, float32 out)."""
     return 0.5 * (1.0 + np.tanh(0.5 * x))
 
 
@@ -196,17 +197,12 @@ class NumpyPolicy:
         encoder = policy.features_extractor
         self.spec = encoder.spec
         self.bins = policy.head_spec.bins
-        grid = encoder.observation_shapes["goal_mask"]
-        if self.spec.kind == "img":
-            image = encoder.observation_shapes[DEPTH_KEY]
-            self.surface = sequential(encoder.surface, image)
-            self.goal = sequential(encoder.goal, (len(MASKS), *grid[1:]))
-        elif self.spec.kind == "gated":
-            self.surface = sequential(encoder.surface, (2, *grid[1:]))
-            self.goal = sequential(encoder.goal, grid)
-        else:
-            self.surface = sequential(encoder.surface, (len(MAP_KEYS), *grid[1:]))
-            self.goal = None
+        branches = BRANCH_KEYS[self.spec.kind]
+        size = {k: shape[-2:] for k, shape in encoder.observation_shapes.items()}
+        self.branches = {
+            name: sequential(getattr(encoder, name), (len(keys), *size[keys[0]]))
+            for name, keys in branches.items()
+        }
         window = self.spec.ego_window
         channels = len(EGO_CHANNELS) + 1  # and the inside-the-box mask
         self.ego = sequential(encoder.ego, (channels, window, window)) if window else None
@@ -228,10 +224,13 @@ class NumpyPolicy:
         return out[:, : 3 * self.bins].reshape(-1, 3, self.bins), out[:, -1]
 
     def _box_features(self, obs: dict[str, Array]) -> Array:
+        branches = BRANCH_KEYS[self.spec.kind]
+        features = {
+            name: run(layers, np.concatenate([obs[k] for k in branches[name]], axis=1))
+            for name, layers in self.branches.items()
+        }
         if self.spec.kind == "img":
-            masks = np.concatenate([obs[k] for k in MASKS], axis=1)
-            return np.concatenate([run(self.surface, obs[DEPTH_KEY]), run(self.goal, masks)], 1)
-        if self.goal is None:
-            return run(self.surface, np.concatenate([obs[k] for k in MAP_KEYS], axis=1))
-        surface = run(self.surface, np.concatenate([obs["height_diff"], obs["ee_mask"]], axis=1))
-        return surface * _sigmoid(run(self.goal, obs["goal_mask"]))
+            return np.concatenate([features["surface"], features["goal"]], axis=1)
+        if self.spec.kind == "gated":
+            return features["surface"] * sigmoid(features["goal"])
+        return features["surface"]
