@@ -86,20 +86,41 @@ def _compile(**options):
     return decorate
 
 
-@_compile(inline="always")
-def _forward_pair(i, j, n, limit_orth, limit_diag):
-    """Neighbour ``(k, m)`` of ``(i, j)`` in forward direction ``n`` and the pair's limit.
+# Bits of the ``pairs`` scratch: which of a cell's forward pairs (to its right, down, down-right
+# and down-left neighbours: every 8-neighbour pair once) are unstable, and whether the 2 x 2 quad
+# it is the top-left cell of is. The count pass sets them; the flow pass visits just those.
+RIGHT = 1
+DOWN = 2
+DOWN_RIGHT = 4
+DOWN_LEFT = 8
+QUAD = 16
 
-    The four forward directions (right, down, down-right, down-left) visit every 8-neighbour
-    pair exactly once.
-    """
-    if n == 0:
-        return i, j + 1, limit_orth
-    if n == 1:
-        return i + 1, j, limit_orth
-    if n == 2:
-        return i + 1, j + 1, limit_diag
-    return i + 1, j - 1, limit_diag
+
+@_compile(inline="always")
+def _count(down, up, i, j, k, m, d):
+    """Count the unstable pair of ``(i, j)`` and ``(k, m)`` (height difference ``d``) as giving
+    at its higher cell and taking at its lower one."""
+    if d > 0.0:
+        down[i, j] += 1
+        up[k, m] += 1
+    else:
+        down[k, m] += 1
+        up[i, j] += 1
+
+
+@_compile(inline="always")
+def _pair_flow(h, down, up, delta, i, j, k, m, hij, stop):
+    """Move an unstable pair's ``_flow`` of its excess over ``stop`` from its higher cell to its
+    lower one (adds to ``delta``)."""
+    d = hij - h[k, m]
+    if d > 0.0:
+        f = _flow(d - stop, down[i, j], up[k, m])
+        delta[i, j] -= f
+        delta[k, m] += f
+    else:
+        f = _flow(-d - stop, down[k, m], up[i, j])
+        delta[k, m] -= f
+        delta[i, j] += f
 
 
 @_compile(inline="always")
@@ -176,8 +197,8 @@ def _quad_flow(h, down, up, delta, i, j, limit, stop):
 
 @_compile()
 def relax_region(
-    h, obstacle, down, up, delta, r0, r1, c0, c1, start_orth, start_diag, stop_orth, stop_diag,
-    tol, max_iter, quads,
+    h, obstacle, down, up, pairs, delta, r0, r1, c0, c1, start_orth, start_diag, stop_orth,
+    stop_diag, tol, max_iter, quads,
 ):  # fmt: skip
     """Settle the sand of one box in place, starting from the rectangle ``[r0, r1) x [c0, c1)``.
 
@@ -193,6 +214,8 @@ def relax_region(
     obstacle : (H, W) bool array
         Cells that take part in no exchange (under the tool).
     down, up : (H, W) int32 arrays
+        Scratch, all zero on entry and on return.
+    pairs : (H, W) int8 array
         Scratch, all zero on entry and on return.
     delta : (H, W) float64 array
         Scratch, all zero on entry and on return.
@@ -230,53 +253,64 @@ def relax_region(
     lim_orth = start_orth + tol
     lim_diag = start_diag + tol
     while r0 < r1 and c0 < c1:
-        # pass 1: count the unstable pairs of every cell; box of the cells involved (most
-        # pairs are stable and leave after one comparison)
+        # pass 1: count and record the unstable pairs and quads of every cell; box of the
+        # cells involved (most pairs are stable and leave after one comparison)
         nr0 = rows
         nr1 = -1
         nc0 = cols
         nc1 = -1
         for i in range(r0, r1):
+            below = i + 1 < r1
             for j in range(c0, c1):
                 if obstacle[i, j]:
                     continue
                 hij = h[i, j]
-                for n in range(4):
-                    k, m, limit = _forward_pair(i, j, n, lim_orth, lim_diag)
-                    if k >= r1 or m < c0 or m >= c1:
-                        continue
-                    d = hij - h[k, m]
-                    if abs(d) <= limit or obstacle[k, m]:
-                        continue
-                    if d > 0.0:
-                        down[i, j] += 1
-                        up[k, m] += 1
-                    else:
-                        down[k, m] += 1
-                        up[i, j] += 1
+                right = j + 1 < c1
+                mask = 0
+                # (a helper returning whether a pair is unstable, called in these conditions,
+                # makes the kernel three times slower: spelled out)
+                if right:
+                    d = hij - h[i, j + 1]
+                    if abs(d) > lim_orth and not obstacle[i, j + 1]:
+                        _count(down, up, i, j, i, j + 1, d)
+                        mask |= RIGHT
+                if below:
+                    d = hij - h[i + 1, j]
+                    if abs(d) > lim_orth and not obstacle[i + 1, j]:
+                        _count(down, up, i, j, i + 1, j, d)
+                        mask |= DOWN
+                    if right:
+                        d = hij - h[i + 1, j + 1]
+                        if abs(d) > lim_diag and not obstacle[i + 1, j + 1]:
+                            _count(down, up, i, j, i + 1, j + 1, d)
+                            mask |= DOWN_RIGHT
+                    if j > c0:
+                        d = hij - h[i + 1, j - 1]
+                        if abs(d) > lim_diag and not obstacle[i + 1, j - 1]:
+                            _count(down, up, i, j, i + 1, j - 1, d)
+                            mask |= DOWN_LEFT
+                    if quads and right:
+                        # the gradient first: most quads are stable and leave before the
+                        # obstacle lookups
+                        gx, gy = _quad_gradient(h, i, j)
+                        if gx * gx + gy * gy > lim_orth * lim_orth and _quad_free(obstacle, i, j):
+                            # every cell of an unstable quad both gives and takes; a quad
+                            # counts as two pairs (its plane part spans two pair differences)
+                            down[i, j] += 2
+                            up[i, j] += 2
+                            down[i, j + 1] += 2
+                            up[i, j + 1] += 2
+                            down[i + 1, j] += 2
+                            up[i + 1, j] += 2
+                            down[i + 1, j + 1] += 2
+                            up[i + 1, j + 1] += 2
+                            mask |= QUAD
+                if mask:
+                    pairs[i, j] = mask
                     nr0 = min(nr0, i)
-                    nr1 = max(nr1, k)
-                    nc0 = min(nc0, j, m)
-                    nc1 = max(nc1, j, m)
-                if quads and i + 1 < r1 and j + 1 < c1:
-                    # the gradient first: most quads are stable and leave before the obstacle
-                    # lookups
-                    gx, gy = _quad_gradient(h, i, j)
-                    if gx * gx + gy * gy > lim_orth * lim_orth and _quad_free(obstacle, i, j):
-                        # every cell of an unstable quad both gives and takes; a quad
-                        # counts as two pairs (its plane part spans two pair differences)
-                        down[i, j] += 2
-                        up[i, j] += 2
-                        down[i, j + 1] += 2
-                        up[i, j + 1] += 2
-                        down[i + 1, j] += 2
-                        up[i + 1, j] += 2
-                        down[i + 1, j + 1] += 2
-                        up[i + 1, j + 1] += 2
-                        nr0 = min(nr0, i)
-                        nr1 = max(nr1, i + 1)
-                        nc0 = min(nc0, j)
-                        nc1 = max(nc1, j + 1)
+                    nr1 = max(nr1, i if mask == RIGHT else i + 1)
+                    nc0 = min(nc0, j - 1 if mask & DOWN_LEFT else j)
+                    nc1 = max(nc1, j + 1 if mask & (RIGHT | DOWN_RIGHT | QUAD) else j)
         if nr1 < 0:
             return sweeps, er0, er1, ec0, ec1
         if sweeps >= max_iter:
@@ -284,34 +318,30 @@ def relax_region(
                 for j in range(nc0, nc1 + 1):
                     down[i, j] = 0
                     up[i, j] = 0
+                    pairs[i, j] = 0
             return max_iter + 1, er0, er1, ec0, ec1
         sweeps += 1
         er0 = min(er0, nr0)
         er1 = max(er1, nr1 + 1)
         ec0 = min(ec0, nc0)
         ec1 = max(ec1, nc1 + 1)
-        # pass 2: antisymmetric flows; both cells of an unstable pair lie in the box
+        # pass 2: antisymmetric flows of the recorded pairs and quads
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
-                if down[i, j] == 0 and up[i, j] == 0:
+                mask = pairs[i, j]
+                if mask == 0:
                     continue
                 hij = h[i, j]
-                for n in range(4):
-                    k, m, limit = _forward_pair(i, j, n, start_orth, start_diag)
-                    if k > nr1 or m < nc0 or m > nc1 or obstacle[k, m]:
-                        continue
-                    stop = stop_orth if n < 2 else stop_diag
-                    d = hij - h[k, m]
-                    if d > limit + tol:
-                        f = _flow(d - stop, down[i, j], up[k, m])
-                        delta[i, j] -= f
-                        delta[k, m] += f
-                    elif -d > limit + tol:
-                        f = _flow(-d - stop, down[k, m], up[i, j])
-                        delta[k, m] -= f
-                        delta[i, j] += f
-                if quads and i + 1 <= nr1 and j + 1 <= nc1 and _quad_free(obstacle, i, j):
-                    _quad_flow(h, down, up, delta, i, j, start_orth + tol, stop_orth)
+                if mask & RIGHT:
+                    _pair_flow(h, down, up, delta, i, j, i, j + 1, hij, stop_orth)
+                if mask & DOWN:
+                    _pair_flow(h, down, up, delta, i, j, i + 1, j, hij, stop_orth)
+                if mask & DOWN_RIGHT:
+                    _pair_flow(h, down, up, delta, i, j, i + 1, j + 1, hij, stop_diag)
+                if mask & DOWN_LEFT:
+                    _pair_flow(h, down, up, delta, i, j, i + 1, j - 1, hij, stop_diag)
+                if mask & QUAD:
+                    _quad_flow(h, down, up, delta, i, j, lim_orth, stop_orth)
         # pass 3: apply, clear the scratch
         for i in range(nr0, nr1 + 1):
             for j in range(nc0, nc1 + 1):
@@ -319,6 +349,7 @@ def relax_region(
                 delta[i, j] = 0.0
                 down[i, j] = 0
                 up[i, j] = 0
+                pairs[i, j] = 0
         # only pairs touching a changed cell can have turned unstable
         r0 = max(nr0 - 1, 0)
         r1 = min(nr1 + 2, rows)
@@ -337,9 +368,10 @@ def relax_batch(h, obstacle, limits, tol, max_iter, sweeps, quads):
     for b in prange(n):
         down = np.zeros((rows, cols), dtype=np.int32)
         up = np.zeros((rows, cols), dtype=np.int32)
+        pairs = np.zeros((rows, cols), dtype=np.int8)
         delta = np.zeros((rows, cols), dtype=np.float64)
         sweeps[b] = relax_region(
-            h[b], obstacle[b], down, up, delta, 0, rows, 0, cols,
+            h[b], obstacle[b], down, up, pairs, delta, 0, rows, 0, cols,
             limits[0], limits[1], limits[2], limits[3], tol, max_iter, quads,
         )[0]  # fmt: skip
 
@@ -506,42 +538,38 @@ def _band(weight, depth, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, wedge):
 
 
 @_compile()
-def _surcharge_fill(h, weight, level, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, size_x, size_y,
-                    cell, lid, r0, r1, c0, c1, m0, m1, n0, n1, write):  # fmt: skip
-    """Sand [m, height sum] the lid at ``level`` holds over the window ``[r0, r1) x [c0, c1)``
-    and the number of cells it fills (``write``: the amounts into ``weight``), with the
-    receiving cells' summed weight under the lid (the derivative in ``level``) and the
-    rectangle of the filled cells."""
+def _surcharge_fill(level, weights, lifts, heights, rows_of, cols_of, count, weight, r0, r1, c0,
+                    c1, write):  # fmt: skip
+    """Sand [m, height sum] the lid at ``level`` holds over the ``count`` receiving cells of a
+    window ``[r0, r1) x [c0, c1)`` (``write``: the amounts into ``weight``), with the receiving
+    cells' summed weight under the lid (the derivative in ``level``) and the rectangle of the
+    filled cells.
+
+    The cells are given in raster order by their weight, the lid's fall ``lid * r`` at their
+    distance ``r`` from the tool, their height and their row and column (``_surcharge``
+    gathers them once per window, so the Newton iterations only compare levels).
+    """
     volume = 0.0
     slope = 0.0
     b0 = r1
     b1 = r0 - 1
     e0 = c1
     e1 = c0 - 1
-    for i in range(r0, r1):
-        for j in range(c0, c1):
-            if m0 <= i < m1 and n0 <= j < n1:
-                continue
-            cx = (j + 0.5) * cell
-            cy = (i + 0.5) * cell
-            ox = cx - min(max(cx, xl), xr)
-            oy = cy - min(max(cy, yl), yr)
-            r = math.sqrt(ox * ox + oy * oy)
-            gap = level - lid * r - h[i, j]
-            if gap <= 0.0:
-                continue
-            w = _face_weight(i, j, cx, cy, ox, oy, r, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v,
-                             cell, size_x, size_y)  # fmt: skip
-            if w <= 0.0:
-                continue
-            volume += w * gap
-            slope += w
-            b0 = min(b0, i)
-            b1 = max(b1, i)
-            e0 = min(e0, j)
-            e1 = max(e1, j)
-            if write:
-                weight[i, j] = w * gap
+    for k in range(count):
+        gap = level - lifts[k] - heights[k]
+        if gap <= 0.0:
+            continue
+        w = weights[k]
+        i = rows_of[k]
+        j = cols_of[k]
+        volume += w * gap
+        slope += w
+        b0 = min(b0, i)
+        b1 = max(b1, i)
+        e0 = min(e0, j)
+        e1 = max(e1, j)
+        if write:
+            weight[i, j] = w * gap
     return volume, slope, b0, b1 + 1, e0, e1 + 1
 
 
@@ -599,9 +627,18 @@ def _surcharge(h, weight, volume, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, 
             r1 = min(max(math.ceil((yr + grow) / cell), r0), rows)
             c0 = min(max(math.floor((xl - grow) / cell), 0), cols)
             c1 = min(max(math.ceil((xr + grow) / cell), c0), cols)
-            # a level high enough: every receiving cell under it by volume / (their weight)
+            # the receiving cells of the window, in raster order: their weight, the lid's fall
+            # at their distance, their height; and a level high enough: every receiving cell
+            # under it by volume / (their weight)
+            size = (r1 - r0) * (c1 - c0)
+            weights = np.empty(size)
+            lifts = np.empty(size)
+            heights = np.empty(size)
+            rows_of = np.empty(size, dtype=np.int64)
+            cols_of = np.empty(size, dtype=np.int64)
+            count = 0
             top = -math.inf
-            weights = 0.0
+            total = 0.0
             for i in range(r0, r1):
                 for j in range(c0, c1):
                     if m0 <= i < m1 and n0 <= j < n1:
@@ -614,17 +651,23 @@ def _surcharge(h, weight, volume, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, 
                     w = _face_weight(i, j, cx, cy, ox, oy, r, x, y, xl, xr, yl, yr, ux, uy,
                                      a_h, a_v, cell, size_x, size_y)  # fmt: skip
                     if w > 0.0:
-                        weights += w
+                        total += w
                         top = max(top, h[i, j] + lid * r)
-            if not weights > 0.0:
+                        weights[count] = w
+                        lifts[count] = lid * r
+                        heights[count] = h[i, j]
+                        rows_of[count] = i
+                        cols_of[count] = j
+                        count += 1
+            if not total > 0.0:
                 break
-            level = top + volume / weights
+            level = top + volume / total
             # Newton from above on the convex, piecewise-linear held volume: monotone, exact
             # once the set of filled cells stops changing
             for _ in range(100):
                 held, slope, b0, b1, e0, e1 = _surcharge_fill(
-                    h, weight, level, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, size_x, size_y,
-                    cell, lid, r0, r1, c0, c1, m0, m1, n0, n1, False,
+                    level, weights, lifts, heights, rows_of, cols_of, count, weight, r0, r1, c0,
+                    c1, False,
                 )  # fmt: skip
                 excess = held - volume
                 if excess <= 1e-12 * volume or slope <= 0.0:
@@ -637,8 +680,8 @@ def _surcharge(h, weight, volume, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, 
             )  # fmt: skip
             if inside or (r0 == 0 and r1 == rows and c0 == 0 and c1 == cols):
                 held, slope, b0, b1, e0, e1 = _surcharge_fill(
-                    h, weight, level, x, y, xl, xr, yl, yr, ux, uy, a_h, a_v, size_x, size_y,
-                    cell, lid, r0, r1, c0, c1, m0, m1, n0, n1, True,
+                    level, weights, lifts, heights, rows_of, cols_of, count, weight, r0, r1, c0,
+                    c1, True,
                 )  # fmt: skip
                 if held > 0.0:
                     return held, b0, b1, e0, e1
@@ -712,8 +755,8 @@ def coarsen(h, hc, n, r0, r1, c0, c1):
 
 
 @_compile()
-def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, unconverged,
-             compacted, displaced, b, params, hc, fpc):  # fmt: skip
+def step_one(h, obstacle, down, up, pairs, delta, pos, target, fp, placed, full_relax,
+             unconverged, compacted, displaced, b, params, hc, fpc):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.
 
     ``h``, ``obstacle``, the scratch and ``fp`` live on the sub-cell grid; ``hc`` (B, H, W) and
@@ -887,7 +930,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
                 c0 = min(c0, v0)
                 c1 = max(c1, v1)
             sweeps, e0, e1, e2, e3 = relax_region(
-                hb, ob, down[b], up[b], delta[b], r0, r1, c0, c1,
+                hb, ob, down[b], up[b], pairs[b], delta[b], r0, r1, c0, c1,
                 params[3], params[4], params[5], params[6], tol if last else loose, max_iter,
                 last and isotropic,
             )  # fmt: skip
@@ -910,7 +953,7 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
             c1 = 0
         elif last and u0 < u1 and v0 < v1:
             sweeps, e0, e1, e2, e3 = relax_region(
-                hb, ob, down[b], up[b], delta[b], u0, u1, v0, v1,
+                hb, ob, down[b], up[b], pairs[b], delta[b], u0, u1, v0, v1,
                 params[3], params[4], params[5], params[6], tol, max_iter, isotropic,
             )  # fmt: skip
             if sweeps > max_iter:
@@ -946,23 +989,23 @@ def step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, 
 # its options; numba issue #6845), and the cached copy would silently run the other way.
 # SandSim picks one by batch size (PARALLEL_MIN_BATCH).
 @_compile()
-def step_serial(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
+def step_serial(h, obstacle, down, up, pairs, delta, pos, target, fp, placed, full_relax,
+                touched, unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, one after the other (lowest overhead for small batches)."""
     for b in range(h.shape[0]):
-        touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params, hc,
+        touched[b] = step_one(h, obstacle, down, up, pairs, delta, pos, target, fp, placed,
+                              full_relax, unconverged, compacted, displaced, b, params, hc,
                               fpc)  # fmt: skip
 
 
 @_compile(parallel=True)
-def step_parallel(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax, touched,
-                  unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
+def step_parallel(h, obstacle, down, up, pairs, delta, pos, target, fp, placed, full_relax,
+                  touched, unconverged, compacted, displaced, params, hc, fpc):  # fmt: skip
     """``step_one`` for every box, boxes spread over the CPU threads (independent, so bitwise
     the same result as ``step_serial``)."""
     for b in prange(h.shape[0]):
-        touched[b] = step_one(h, obstacle, down, up, delta, pos, target, fp, placed, full_relax,
-                              unconverged, compacted, displaced, b, params, hc,
+        touched[b] = step_one(h, obstacle, down, up, pairs, delta, pos, target, fp, placed,
+                              full_relax, unconverged, compacted, displaced, b, params, hc,
                               fpc)  # fmt: skip
 
 

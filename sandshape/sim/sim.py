@@ -142,6 +142,7 @@ class SandSim:
         # scratch of the relaxation kernel, zero between calls
         self._down = np.zeros(fine, dtype=np.int32)
         self._up = np.zeros(fine, dtype=np.int32)
+        self._pairs = np.zeros(fine, dtype=np.int8)
         self._delta = np.zeros(fine, dtype=np.float64)
         self._pos = np.full((self._batch_size, 3), np.nan)
         self._footprints = kernels.empty_footprints(self._batch_size)
@@ -369,6 +370,7 @@ class SandSim:
             self._obstacle,
             self._down,
             self._up,
+            self._pairs,
             self._delta,
             self._pos,
             target,
