@@ -37,21 +37,24 @@ from sandshape.sim import SandConfig, SandSim
 from sandshape.sim.config import SandModel
 
 V1_COMMIT = "6b383c2"  # "sim: one ring-weight function ...", the last commit before v2
-V1_FILES = ("__init__", "config", "kernels", "relax", "sim")
 
 
-def extract_v1(root: Path) -> Path:
-    """Write v1's ``sandshape.sim`` as the package ``sandshape_v1.sim`` under ``root``."""
-    package = root / "sandshape_v1" / "sim"
-    package.mkdir(parents=True)
-    (root / "sandshape_v1" / "__init__.py").write_text("")
+def extract_simulator(root: Path, commit: str, package: str) -> Path:
+    """Write ``sandshape.sim`` as of ``commit`` as the package ``<package>.sim`` under ``root``
+    (its own imports renamed; the rest of ``sandshape`` stays today's); returns ``root``."""
+    target = root / package / "sim"
+    target.mkdir(parents=True)
+    (root / package / "__init__.py").write_text("")
     repo = Path(__file__).resolve().parent.parent
-    for name in V1_FILES:
-        source = subprocess.run(
-            ["git", "show", f"{V1_COMMIT}:sandshape/sim/{name}.py"],
-            cwd=repo, capture_output=True, text=True, check=True,
-        ).stdout  # fmt: skip
-        (package / f"{name}.py").write_text(source.replace("sandshape.sim", "sandshape_v1.sim"))
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=repo, capture_output=True, text=True,
+                              check=True).stdout  # fmt: skip
+
+    for name in git("ls-tree", "--name-only", f"{commit}:sandshape/sim").split():
+        if name.endswith(".py"):
+            source = git("show", f"{commit}:sandshape/sim/{name}")
+            (target / name).write_text(source.replace("sandshape.sim", f"{package}.sim"))
     return root
 
 
@@ -70,7 +73,7 @@ def main() -> None:
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs")
     with tempfile.TemporaryDirectory() as tmp:
-        sys.path.insert(0, str(extract_v1(Path(tmp))))
+        sys.path.insert(0, str(extract_simulator(Path(tmp), V1_COMMIT, "sandshape_v1")))
         v1 = importlib.import_module("sandshape_v1.sim")
         v1.SandSim.unconverged = lambda self: np.zeros(1, dtype=np.int64)  # v1 had no counter
         models = {"v1": (v1.SandConfig(), v1.SandSim)}

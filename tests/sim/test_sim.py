@@ -32,6 +32,9 @@ def test_random_trajectories_conserve_volume_stay_positive_and_stable(seed, conf
             for b in range(batch):
                 # settled on the sub-cells the tool leaves free
                 assert sub_slope_excess(sim, b) <= grid.settle_tol + 1e-12
+            # every kernel call relies on its scratch being all zero on entry
+            for scratch in (sim._down, sim._up, sim._pairs, sim._delta):
+                assert not scratch.any()
     drift = np.abs(sim.volume() - volume0) / volume0
     assert drift.max() <= 1e-9
     assert np.abs(sim.heights - config.h0).max() > 0.01  # the tool really shaped the sand
