@@ -545,9 +545,9 @@ def _surcharge_fill(level, weights, lifts, heights, rows_of, cols_of, count, wei
     cells' summed weight under the lid (the derivative in ``level``) and the rectangle of the
     filled cells.
 
-    The cells are given in raster order by their weight, the lid's fall ``lid * r`` at their
-    distance ``r`` from the tool, their height and their row and column (``_surcharge``
-    gathers them once per window, so the Newton iterations only compare levels).
+    Each receiving cell ``k`` (in raster order) comes as its weight, the lid's fall
+    ``lid * r`` at its distance ``r`` from the tool, its height, row and column: ``_surcharge``
+    gathers them once per window, so its Newton iterations only compare levels.
     """
     volume = 0.0
     slope = 0.0
@@ -651,10 +651,11 @@ def _surcharge(h, weight, volume, x, y, ux, uy, a_h, a_v, size_x, size_y, cell, 
                     w = _face_weight(i, j, cx, cy, ox, oy, r, x, y, xl, xr, yl, yr, ux, uy,
                                      a_h, a_v, cell, size_x, size_y)  # fmt: skip
                     if w > 0.0:
+                        lift = lid * r
                         total += w
-                        top = max(top, h[i, j] + lid * r)
+                        top = max(top, h[i, j] + lift)
                         weights[count] = w
-                        lifts[count] = lid * r
+                        lifts[count] = lift
                         heights[count] = h[i, j]
                         rows_of[count] = i
                         cols_of[count] = j
