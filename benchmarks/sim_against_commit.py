@@ -78,8 +78,9 @@ def main() -> None:
             for batch, episodes in ((1, args.episodes_b1), (256, args.episodes_b256)):
                 rng = np.random.default_rng(args.seed)
                 walks = [
-                    random_tool_walk(rng, batch, STEPS, SandConfig.of(model),
-                                     max_increment=MAX_INCREMENT)  # fmt: skip
+                    random_tool_walk(
+                        rng, batch, STEPS, SandConfig.of(model), max_increment=MAX_INCREMENT
+                    )
                     for _ in range(episodes)
                 ]
                 old, new = [], []

@@ -118,7 +118,9 @@ def test_evaluate_through_the_arm_and_the_camera(tmp_path, small_goals):
     arm = _evaluate(tmp_path, goals, "arm", "--robot", "ur5e")
     seen = _evaluate(tmp_path, goals, "seen", "--robot", "ur5e", "--obs", "reconstructed")
     assert arm["environment"] == {
-        "height_source": "privileged", "robot": "ur5e", "sand_model": "v2"
+        "height_source": "privileged",
+        "robot": "ur5e",
+        "sand_model": "v2",
     }
     assert "Tracking error" in arm["output"] and "Tracking error" not in point["output"]
     for method in ("bcpp", "rand"):
