@@ -1,5 +1,9 @@
 """Every error meant for users, in one module under one base class: the CLI prints a
-:class:`SandshapeError` as one ``error:`` line and exits non-zero."""
+:class:`SandshapeError` as one ``error:`` line and exits non-zero (and a warning as one
+``warning:`` line, see :func:`one_line_warnings`)."""
+
+import sys
+from collections.abc import Callable
 
 
 class SandshapeError(Exception):
@@ -46,3 +50,26 @@ class PerceptionInputError(SandshapeError, ValueError):
 
 class DependencyError(SandshapeError, RuntimeError):
     """An optional dependency a command needs is not installed (the message says how)."""
+
+
+def one_line_warnings(echo: Callable[[str], None] | None = None) -> Callable[..., None]:
+    """A ``warnings.showwarning`` that prints each distinct warning once, as ``warning: ...``.
+
+    Python's ``"default"`` filter shows a warning once per place it is issued from, but forgets
+    what it has shown whenever any code changes the filters (``warnings.catch_warnings``, which
+    torch's tracing enters), so a warning issued once per batch of episodes would print once
+    per batch. ``echo`` writes one line (default: to standard error).
+    """
+    shown: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        text = str(message)
+        if text in shown:
+            return
+        shown.add(text)
+        if echo is None:
+            print(f"warning: {text}", file=sys.stderr)
+        else:
+            echo(f"warning: {text}")
+
+    return show

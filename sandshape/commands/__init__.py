@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 import typer
 
-from sandshape.errors import SandshapeError, Terminated, raise_terminated
+from sandshape.errors import SandshapeError, Terminated, one_line_warnings, raise_terminated
 
 F = TypeVar("F", bound=Callable)
 
@@ -31,10 +31,6 @@ EXIT_TERMINATED = 143
 EXIT_ERROR = 1
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    typer.echo(f"warning: {message}", err=True)
-
-
 def user_errors(command: F) -> F:
     """Run a command so users see one line per problem, never a traceback.
 
@@ -42,7 +38,7 @@ def user_errors(command: F) -> F:
     ``error: ...`` and exit 1; Ctrl-C becomes ``interrupted`` and exit 130, SIGTERM
     ``terminated`` and exit 143 (both unwind, so outputs stay whole or absent and worker
     processes are stopped); Python warnings print as one ``warning: ...`` line each, without
-    source lines.
+    source lines, each distinct one once.
     """
 
     @functools.wraps(command)
@@ -55,7 +51,7 @@ def user_errors(command: F) -> F:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("default")
-                warnings.showwarning = _one_line_warning
+                warnings.showwarning = one_line_warnings(lambda text: typer.echo(text, err=True))
                 value = command(*args, **kwargs)
             done = True
             return value

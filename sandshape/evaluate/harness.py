@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
-import sys
 import threading
 import time
 import warnings
@@ -26,7 +25,7 @@ from sandshape.episodes.draw import paired_episodes
 from sandshape.episodes.methods import MethodSpec, check_methods, make_strategy, parse_methods
 from sandshape.episodes.metrics import PAPER_METRICS, episode_metrics
 from sandshape.episodes.run import rollout
-from sandshape.errors import ConfigError, Terminated
+from sandshape.errors import ConfigError, Terminated, one_line_warnings
 from sandshape.evaluate.mismatch import MismatchConfig, mismatched_rollout
 from sandshape.goals import GoalSet, sand_config_for
 
@@ -172,7 +171,7 @@ def _init_worker(goals: GoalSet, config: EvalConfig, env_config: EnvConfig) -> N
 
     numba.set_num_threads(1)
     # a worker's warning reaches the terminal as one line, as the parent's does
-    warnings.showwarning = lambda message, *_, **__: print(f"warning: {message}", file=sys.stderr)
+    warnings.showwarning = one_line_warnings()
     global _WORKER_ARGS
     _WORKER_ARGS = (goals, config, env_config)
 

@@ -218,3 +218,24 @@ def test_cli_sand_model_is_recorded_and_an_unknown_one_refused(tmp_path):
     assert ok.exit_code == 0, ok.output
     record = json.loads(out.read_text())
     assert record["environment"]["sand_model"] == "v3"
+
+
+def test_a_warning_issued_per_batch_prints_once(tmp_path):
+    # the v2 policy on v3 sand warns at every batch's reset; batches above 16 run torch, which
+    # resets Python's own once-per-place memory between them, so the CLI remembers what it printed
+    runner = CliRunner()
+    args = ["evaluate", "--method", "rl", "--sand", "v3", "--episodes", "51", "--batch-size", "17"]
+    result = runner.invoke(app, [*args, "--no-progress"])
+    assert result.exit_code == 0, result.output
+    lines = [ln for ln in result.output.splitlines() if "trained on sand model v2" in ln]
+    assert len(lines) == 1 and lines[0].startswith("warning: "), result.output
+
+
+def test_one_line_warnings_prints_each_distinct_message_once():
+    from sandshape.errors import one_line_warnings
+
+    printed = []
+    show = one_line_warnings(printed.append)
+    for message in ("first", "second", "first", "second", "third"):
+        show(UserWarning(message), UserWarning, "file.py", 1)
+    assert printed == ["warning: first", "warning: second", "warning: third"]
