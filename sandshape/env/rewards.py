@@ -46,8 +46,11 @@ def distance_to_goal_area(
     ee_pos: np.ndarray, points: np.ndarray, goal_mask: np.ndarray
 ) -> np.ndarray:
     """Euclidean distance [m] from each end-effector ``(B, 3)`` to its nearest goal-area point."""
-    dist = np.linalg.norm(points - ee_pos[:, None, None, :], axis=-1)
-    return np.where(goal_mask, dist, np.inf).min(axis=(1, 2))
+    # the nearest by squared distance, one square root per box: the square root is monotone and
+    # correctly rounded, so this is np.linalg.norm's minimum to the bit, at a fifth of the time
+    d = points - ee_pos[:, None, None, :]
+    squared = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]
+    return np.sqrt(np.where(goal_mask, squared, np.inf).min(axis=(1, 2)))
 
 
 def over_goal_area(ee_pos: np.ndarray, goal_mask: np.ndarray, cell_size: float) -> np.ndarray:

@@ -87,3 +87,14 @@ def test_movement_reward_outside_the_goal_area_is_negative():
     inside = rw.over_goal_area(ee, mask, 0.01)
     assert not inside[0]
     assert rw.movement_reward(distance, inside, 10.0)[0] == pytest.approx(-np.tanh(1.0))
+
+
+def test_distance_to_goal_area_is_the_nearest_point_by_euclidean_norm_to_the_bit():
+    rng = np.random.default_rng(5)
+    goal = H0 - 0.02 * rng.random((6, 8, 8))
+    points = rw.goal_area_points(goal, 0.01)
+    mask = rng.random(goal.shape) < 0.3
+    mask[:, 0, 0] = True  # every box has a goal area
+    ee = rng.random((6, 3)) * [0.08, 0.08, 0.1]
+    expected = np.where(mask, np.linalg.norm(points - ee[:, None, None, :], axis=-1), np.inf)
+    assert np.array_equal(rw.distance_to_goal_area(ee, points, mask), expected.min(axis=(1, 2)))
