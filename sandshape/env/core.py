@@ -76,7 +76,6 @@ class ShapingCore:
         shape = (batch_size, rows, cols)
         self.goal = np.full(shape, config.sand.h0)
         self.goal_mask = np.zeros(shape, dtype=bool)
-        self._goal_points = np.zeros((*shape, 3))
         self.ee_pos = np.zeros((batch_size, 3))
         self.ee_prev = np.zeros((batch_size, 3))
         self.observed_heights = np.full(shape, config.sand.h0)
@@ -141,7 +140,6 @@ class ShapingCore:
         h0 = self.config.sand.h0
         self.goal[index] = goals
         self.goal_mask[index] = compute_goal_mask(goals, h0)
-        self._goal_points[index] = rw.goal_area_points(self.goal[index], self.config.sand.cell_size)
         self.sim.reset(env_indices=index)
         start = self.embodiment.reset(self.sim, np.clip(ee_start, self._low, self._high), index)
         self.ee_pos[index] = start
@@ -239,7 +237,7 @@ class ShapingCore:
         d_hat = rw.shaping_distance(self.goal, heights, sand.h0)
         d_out = rw.outside_distance(self.goal, heights, self.goal_mask)
         shaping = rw.shaping_reward(cfg, self.rewards, d_hat, d_out)
-        distance = rw.distance_to_goal_area(self.ee_pos, self._goal_points, self.goal_mask)
+        distance = rw.distance_to_goal_area(self.ee_pos, self.goal, self.goal_mask, sand.cell_size)
         inside = rw.over_goal_area(self.ee_pos, self.goal_mask, sand.cell_size)
         movement = rw.movement_reward(distance, inside, cfg.alpha_m)
         if not cfg.movement:

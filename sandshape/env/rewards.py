@@ -30,26 +30,23 @@ def outside_distance(goal: np.ndarray, heights: np.ndarray, goal_mask: np.ndarra
     return total / np.maximum(outside.sum(axis=(1, 2)), 1) * M_TO_MM
 
 
-def goal_area_points(goal: np.ndarray, cell_size: float) -> np.ndarray:
-    """Cell-centre points ``(B, H, W, 3)`` [m] of the goal surface (x, y, h_g)."""
-    batch, rows, cols = goal.shape
-    ys = (np.arange(rows) + 0.5) * cell_size
-    xs = (np.arange(cols) + 0.5) * cell_size
-    points = np.empty((batch, rows, cols, 3))
-    points[..., 0] = xs[None, None, :]
-    points[..., 1] = ys[None, :, None]
-    points[..., 2] = goal
-    return points
-
-
 def distance_to_goal_area(
-    ee_pos: np.ndarray, points: np.ndarray, goal_mask: np.ndarray
+    ee_pos: np.ndarray, goal: np.ndarray, goal_mask: np.ndarray, cell_size: float
 ) -> np.ndarray:
-    """Euclidean distance [m] from each end-effector ``(B, 3)`` to its nearest goal-area point."""
+    """Euclidean distance [m] from each end-effector ``(B, 3)`` to its nearest goal-area point.
+
+    The goal-area points are the centres ``(x, y, h_g)`` of the goal cells: ``goal`` ``(B, H,
+    W)`` [m] and its ``goal_mask``, on cells of ``cell_size`` [m].
+    """
+    rows, cols = goal.shape[1:]
+    xs = (np.arange(cols) + 0.5) * cell_size
+    ys = (np.arange(rows) + 0.5) * cell_size
+    dx = xs[None, None, :] - ee_pos[:, 0, None, None]
+    dy = ys[None, :, None] - ee_pos[:, 1, None, None]
+    dz = goal - ee_pos[:, 2, None, None]
     # the nearest by squared distance, one square root per box: the square root is monotone and
-    # correctly rounded, so this is np.linalg.norm's minimum to the bit, at a fifth of the time
-    d = points - ee_pos[:, None, None, :]
-    squared = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2]
+    # correctly rounded, so this is the minimum of the norms to the bit
+    squared = dx * dx + dy * dy + dz * dz
     return np.sqrt(np.where(goal_mask, squared, np.inf).min(axis=(1, 2)))
 
 

@@ -65,10 +65,10 @@ def test_progressive_reward_rewards_only_new_bests_and_penalises_new_damage():
 def test_movement_reward_has_a_gradient_towards_the_goal():
     goal = _goal()
     mask = goal < H0 - 1e-4
-    points = rw.goal_area_points(goal, 0.01)
     heights_above = np.array([0.2, 0.1, 0.05, 0.02])
     ee = np.stack([np.full(4, 0.015), np.full(4, 0.015), H0 - 0.01 + heights_above], axis=1)
-    distance = rw.distance_to_goal_area(ee, points, np.repeat(mask, 4, axis=0))
+    goals, masks = np.repeat(goal, 4, axis=0), np.repeat(mask, 4, axis=0)
+    distance = rw.distance_to_goal_area(ee, goals, masks, 0.01)
     np.testing.assert_allclose(distance, heights_above)
     inside = rw.over_goal_area(ee, np.repeat(mask, 4, axis=0), 0.01)
     assert inside.all()
@@ -80,9 +80,8 @@ def test_movement_reward_has_a_gradient_towards_the_goal():
 def test_movement_reward_outside_the_goal_area_is_negative():
     goal = _goal()
     mask = goal < H0 - 1e-4
-    points = rw.goal_area_points(goal, 0.01)
     ee = np.array([[0.025 + 0.1, 0.025, H0 - 0.01]])  # 10 cm right of the pit's edge cell
-    distance = rw.distance_to_goal_area(ee, points, mask)
+    distance = rw.distance_to_goal_area(ee, goal, mask, 0.01)
     assert distance[0] == pytest.approx(0.1)
     inside = rw.over_goal_area(ee, mask, 0.01)
     assert not inside[0]
@@ -91,10 +90,13 @@ def test_movement_reward_outside_the_goal_area_is_negative():
 
 def test_distance_to_goal_area_is_the_nearest_point_by_euclidean_norm_to_the_bit():
     rng = np.random.default_rng(5)
-    goal = H0 - 0.02 * rng.random((6, 8, 8))
-    points = rw.goal_area_points(goal, 0.01)
+    goal = H0 - 0.02 * rng.random((6, 8, 10))
+    centres = (np.arange(10) + 0.5) * 0.01, (np.arange(8) + 0.5) * 0.01
+    points = np.stack([*np.broadcast_arrays(centres[0][None, None, :], centres[1][None, :, None],
+                                            goal)], axis=-1)  # fmt: skip
     mask = rng.random(goal.shape) < 0.3
     mask[:, 0, 0] = True  # every box has a goal area
-    ee = rng.random((6, 3)) * [0.08, 0.08, 0.1]
+    ee = rng.random((6, 3)) * [0.1, 0.08, 0.1]
     expected = np.where(mask, np.linalg.norm(points - ee[:, None, None, :], axis=-1), np.inf)
-    assert np.array_equal(rw.distance_to_goal_area(ee, points, mask), expected.min(axis=(1, 2)))
+    distance = rw.distance_to_goal_area(ee, goal, mask, 0.01)
+    assert np.array_equal(distance, expected.min(axis=(1, 2)))
