@@ -756,6 +756,20 @@ def coarsen(h, hc, n, r0, r1, c0, c1):
 
 
 @_compile()
+def surface_around(heights, fp, grow, out):
+    """``out[b]``: the highest of box ``b``'s ``heights`` (B, H, W) over its footprint rectangle
+    ``fp[b] = (i0, i1, j0, j1)`` grown by ``grow`` cells on every side and clipped to the grid
+    (-inf where that leaves no cell)."""
+    n, rows, cols = heights.shape
+    for b in range(n):
+        top = -math.inf
+        for i in range(max(fp[b, 0] - grow, 0), min(fp[b, 1] + grow, rows)):
+            for j in range(max(fp[b, 2] - grow, 0), min(fp[b, 3] + grow, cols)):
+                top = max(top, heights[b, i, j])
+        out[b] = top
+
+
+@_compile()
 def step_one(h, obstacle, down, up, pairs, delta, pos, target, fp, placed, full_relax,
              unconverged, compacted, displaced, b, params, hc, fpc):  # fmt: skip
     """Advance box ``b``: sweep its tool from ``pos[b]`` to ``target[b]`` and settle the sand.

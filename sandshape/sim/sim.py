@@ -190,19 +190,15 @@ class SandSim:
         """``(B, H, W)`` bool footprint: cells at least half under the tool's xy rectangle along
         both axes (``sandshape.sim.footprint_mask``; only the part inside the box; all False
         before the tool is placed)."""
-        return self._footprint_mask(grow=0)
-
-    def _footprint_mask(self, grow: int) -> np.ndarray:
-        """``(B, H, W)`` footprints grown by ``grow`` cells on every side."""
         rows, cols = self._config.grid_shape
         fp = self._footprints
         r = np.arange(rows)[None, :, None]
         c = np.arange(cols)[None, None, :]
         return (
-            (r >= fp[:, 0, None, None] - grow)
-            & (r < fp[:, 1, None, None] + grow)
-            & (c >= fp[:, 2, None, None] - grow)
-            & (c < fp[:, 3, None, None] + grow)
+            (r >= fp[:, 0, None, None])
+            & (r < fp[:, 1, None, None])
+            & (c >= fp[:, 2, None, None])
+            & (c < fp[:, 3, None, None])
         )
 
     def in_sand(self) -> np.ndarray:
@@ -216,9 +212,11 @@ class SandSim:
         just below its bottom, sand standing around it) still counts as in the sand.
         """
         fp = self._footprints
-        around = self._footprint_mask(grow=1)
         placed = (fp[:, 1] > fp[:, 0]) & (fp[:, 3] > fp[:, 2])
-        surface = np.where(around, self._heights, -np.inf).max(axis=(1, 2))
+        # the highest sand on the footprint and one cell around it (a kernel: the planner asks
+        # this of thousands of boxes at every step, and a grid-sized mask per box costs 50x more)
+        surface = np.empty(self._batch_size)
+        kernels.surface_around(self._heights, fp, 1, surface)
         return self.in_sand() | (placed & (self._pos[:, 2] < surface))
 
     def get_state(self) -> SimState:
@@ -230,26 +228,50 @@ class SandSim:
         arrays = {name: array.copy() for name, array in self._state_arrays().items()}
         return SimState(**arrays, cell_size=float(self._config.cell_size))
 
-    def set_state(self, state: SimState) -> None:
+    def set_state(self, state: SimState, index: np.ndarray | None = None) -> None:
         """Restore every box from ``state`` (copied in; ``state`` stays unchanged).
 
         The state may come from a simulator with other material parameters on the same grid
         (a perturbed model rolling out from the same sand, say); it then continues under this
         simulator's parameters.
 
+        Parameters
+        ----------
+        state : SimState
+            The boxes to restore.
+        index : numpy.ndarray, optional
+            ``(B,)`` integers: box ``b`` takes box ``index[b]`` of ``state`` (repeats and
+            negative indices allowed, as in ``SimState.select``),
+            as ``set_state(state.select(index))`` would, without the intermediate copy.
+            Default: box ``b`` takes box ``b``.
+
         Raises
         ------
         ConfigError
-            If ``state`` is no ``SimState``, or its batch size or grid differs from this
-            simulator's.
+            If ``state`` is no ``SimState``, its grid differs from this simulator's, or its
+            batch size differs (without ``index``) or ``index`` is no ``(B,)`` array of its box
+            indices.
         """
         if not isinstance(state, SimState):
             raise ConfigError(f"set_state needs a SimState, got {type(state).__name__}")
-        if state.batch_size != self._batch_size:
-            raise ConfigError(
-                f"state has batch size {state.batch_size}, this simulator {self._batch_size}"
-                " (use state.select(...) to pick or replicate boxes)"
-            )
+        if index is None:
+            if state.batch_size != self._batch_size:
+                raise ConfigError(
+                    f"state has batch size {state.batch_size}, this simulator {self._batch_size}"
+                    " (pass index=, or use state.select(...), to pick or replicate boxes)"
+                )
+        else:
+            index = np.asarray(index)
+            if index.shape != (self._batch_size,) or not np.issubdtype(index.dtype, np.integer):
+                raise ConfigError(
+                    f"index must be {self._batch_size} integers (one box of the state per box of"
+                    f" this simulator), got shape {index.shape} and dtype {index.dtype}"
+                )
+            if index.min() < -state.batch_size or index.max() >= state.batch_size:
+                raise ConfigError(
+                    f"index must lie in [-{state.batch_size}, {state.batch_size}), got min"
+                    f" {index.min()}, max {index.max()}"
+                )
         grid = tuple(int(n) for n in self._config.grid_shape)
         if state.grid_shape != grid or state.cell_size != self._config.cell_size:
             raise ConfigError(
@@ -258,18 +280,23 @@ class SandSim:
             )
         for name, target in self._state_arrays().items():
             given = getattr(state, name)
-            if given.shape != target.shape or given.dtype != target.dtype:
+            if given.shape[1:] != target.shape[1:] or given.dtype != target.dtype:
                 raise ConfigError(
                     f"state.{name} has shape {given.shape} and dtype {given.dtype}, expected "
-                    f"{target.shape} and {target.dtype}"
+                    f"{(state.batch_size, *target.shape[1:])} and {target.dtype}"
                 )
         _check_state_values(state, self._config)
         for name, target in self._state_arrays().items():
-            np.copyto(target, getattr(state, name))
+            if index is None:
+                np.copyto(target, getattr(state, name))
+            else:
+                # (indices checked above: "wrap", numpy's meaning of a negative index, spares
+                # the buffered copy that "raise" makes)
+                np.take(getattr(state, name), index, axis=0, out=target, mode="wrap")
         # heights replaced in the snapshot (dataclasses.replace(state, heights=...)): the
         # sub-cells of the boxes that differ are refined from them and settle at the next step
-        changed = ~np.isclose(coarsen(self._fine, self._n), self._heights, rtol=0.0, atol=1e-12)
-        changed = changed.any(axis=(1, 2))
+        means = self._fine if self._n == 1 else coarsen(self._fine, self._n)
+        changed = ~(np.abs(means - self._heights) <= 1e-12).all(axis=(1, 2))
         if changed.any():
             self._fine[changed] = refine(self._heights[changed], self._n)
             self._full_relax[changed] = True

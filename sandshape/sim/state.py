@@ -102,9 +102,10 @@ class SimState:
                 f"max {index.max()}"
             )
         index = index.astype(np.intp)
+        # (integer indexing copies already)
         picked = {
             field.name: (
-                np.array(getattr(self, field.name)[index])
+                getattr(self, field.name)[index]
                 if isinstance(getattr(self, field.name), np.ndarray)
                 else getattr(self, field.name)
             )

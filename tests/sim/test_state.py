@@ -101,3 +101,29 @@ def test_set_state_rejects_other_batch_or_grid(config):
     with pytest.raises(ConfigError, match="SimState"):
         sim.set_state(sim.heights)  # type: ignore[arg-type]
     assert isinstance(sim.get_state(), SimState)
+
+
+def test_set_state_with_an_index_is_set_state_of_the_selection(config):
+    sim = SandSim(config, 3)
+    run(sim, random_walk(np.random.default_rng(8), 3, 20, config))
+    state = sim.get_state()
+    index = np.array([2, 0, 2, -1, 1])
+    direct, selected = SandSim(config, 5), SandSim(config, 5)
+    direct.set_state(state, index=index)
+    selected.set_state(state.select(index))
+    for name, value in vars(direct.get_state()).items():
+        assert np.array_equal(value, getattr(selected.get_state(), name)), name
+    walk = random_walk(np.random.default_rng(9), 5, 10, config)
+    run(direct, walk)
+    run(selected, walk)
+    assert np.array_equal(direct.heights, selected.heights)
+
+
+@pytest.mark.parametrize(
+    "index",
+    [np.array([0, 1]), np.array([[0, 1, 2]]), np.array([0.0, 1.0, 2.0]), np.array([0, 3, 1])],
+)
+def test_set_state_rejects_bad_indices(index, config):
+    state = SandSim(config, 3).get_state()
+    with pytest.raises(ConfigError, match="index"):
+        SandSim(config, 3).set_state(state, index=index)

@@ -123,7 +123,7 @@ class RolloutModel:
         """
         n, k, horizon, _ = actions.shape
         sim = self._simulator(n * k)
-        sim.set_state(state.select(np.repeat(np.arange(n), k)))
+        sim.set_state(state, index=np.repeat(np.arange(n), k))
         low = np.repeat(workspace.low, k, axis=0)
         high = np.repeat(workspace.high, k, axis=0)
         flat = actions.reshape(n * k, horizon, 3)
