@@ -19,6 +19,7 @@ Training, large batches and gradients stay in torch; :meth:`BinnedPolicy.decide
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -168,16 +169,25 @@ def egocentric(obs: dict[str, Array], window: int) -> Array:
     centre_col = np.where(outside, (cols - 1) / 2, centre_col)
     half = window // 2
     width = cols + window
-    padded = np.zeros((batch, len(EGO_CHANNELS) + 1, rows + window, width), np.float32)
+    channels = len(EGO_CHANNELS) + 1
+    padded = np.zeros((batch, channels, rows + window, width), np.float32)
     for channel, key in enumerate(EGO_CHANNELS):
         padded[:, channel, half : half + rows, half : half + cols] = obs[key][:, 0]
     padded[:, -1, half : half + rows, half : half + cols] = 1.0
+    # each window's top-left element in the flat padded batch, plus the taps of one window
     top = np.floor(centre_row + 0.5).astype(np.int64) * width
     top += np.floor(centre_col + 0.5).astype(np.int64)
+    top += np.arange(batch) * padded[0].size
+    taps = _window_taps(window, channels, rows, cols)
+    return padded.reshape(-1)[top[:, None, None] + taps].reshape(batch, channels, window, window)
+
+
+@functools.lru_cache(maxsize=16)
+def _window_taps(window: int, channels: int, rows: int, cols: int) -> Array:
+    """``(channels, window**2)`` flat offsets of a window's elements in one padded box."""
+    width = cols + window
     offsets = (np.arange(window)[:, None] * width + np.arange(window)).reshape(-1)
-    flat = padded.reshape(batch, padded.shape[1], -1)
-    windows = np.take_along_axis(flat, (top[:, None] + offsets)[:, None, :], axis=2)
-    return windows.reshape(batch, -1, window, window)
+    return np.arange(channels)[:, None] * ((rows + window) * width) + offsets[None, :]
 
 
 def sigmoid(x: Array) -> Array:
