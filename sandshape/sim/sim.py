@@ -241,9 +241,8 @@ class SandSim:
             The boxes to restore.
         index : numpy.ndarray, optional
             ``(B,)`` integers: box ``b`` takes box ``index[b]`` of ``state`` (repeats and
-            negative indices allowed, as in ``SimState.select``),
-            as ``set_state(state.select(index))`` would, without the intermediate copy.
-            Default: box ``b`` takes box ``b``.
+            negative indices allowed), as ``set_state(state.select(index))`` would, without the
+            intermediate copy. Default: box ``b`` takes box ``b``.
 
         Raises
         ------
@@ -261,16 +260,11 @@ class SandSim:
                     " (pass index=, or use state.select(...), to pick or replicate boxes)"
                 )
         else:
-            index = np.asarray(index)
-            if index.shape != (self._batch_size,) or not np.issubdtype(index.dtype, np.integer):
+            index = state.box_index(index, "set_state's index")
+            if len(index) != self._batch_size:
                 raise ConfigError(
-                    f"index must be {self._batch_size} integers (one box of the state per box of"
-                    f" this simulator), got shape {index.shape} and dtype {index.dtype}"
-                )
-            if index.min() < -state.batch_size or index.max() >= state.batch_size:
-                raise ConfigError(
-                    f"index must lie in [-{state.batch_size}, {state.batch_size}), got min"
-                    f" {index.min()}, max {index.max()}"
+                    f"set_state's index must name {self._batch_size} boxes (one per box of this"
+                    f" simulator), got {len(index)}"
                 )
         grid = tuple(int(n) for n in self._config.grid_shape)
         if state.grid_shape != grid or state.cell_size != self._config.cell_size:

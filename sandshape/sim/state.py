@@ -87,21 +87,26 @@ class SimState:
         """``(H, W)`` cells."""
         return int(self.heights.shape[1]), int(self.heights.shape[2])
 
+    def box_index(self, index: np.ndarray, user: str) -> np.ndarray:
+        """``index`` as indices of this state's boxes: 1-D integers in ``[-B, B)`` (negative
+        ones count from the end), as ``intp``; else a ``ConfigError`` naming ``user``."""
+        index = np.asarray(index)
+        if index.ndim != 1 or not (np.issubdtype(index.dtype, np.integer) or index.size == 0):
+            raise ConfigError(f"{user} needs a 1-D array of integer box indices")
+        if index.size and (index.min() < -self.batch_size or index.max() >= self.batch_size):
+            raise ConfigError(
+                f"{user} indices must lie in [-{self.batch_size}, {self.batch_size}), got min"
+                f" {index.min()}, max {index.max()}"
+            )
+        return index.astype(np.intp)
+
     def select(self, index: np.ndarray) -> SimState:
         """The boxes ``index`` (1-D integers, repeats allowed) as a new state.
 
         ``state.select(np.repeat(np.arange(B), K))`` replicates every box ``K`` times, for
         example to roll out ``K`` candidate actions per box in a simulator of batch ``B * K``.
         """
-        index = np.asarray(index)
-        if index.ndim != 1 or not (np.issubdtype(index.dtype, np.integer) or index.size == 0):
-            raise ConfigError("select needs a 1-D array of integer box indices")
-        if index.size and (index.min() < -self.batch_size or index.max() >= self.batch_size):
-            raise ConfigError(
-                f"select indices must lie in [0, {self.batch_size}), got min {index.min()}, "
-                f"max {index.max()}"
-            )
-        index = index.astype(np.intp)
+        index = self.box_index(index, "select")
         # (integer indexing copies already)
         picked = {
             field.name: (
