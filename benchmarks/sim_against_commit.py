@@ -21,34 +21,25 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
-from sand_probes import random_tool_walk
-from sim_throughput import MAX_INCREMENT, STEPS
+import sim_throughput as bench
 from sim_throughput_v1 import extract_simulator
 
 from sandshape.sim import SandConfig, SandSim
 from sandshape.sim.config import SandModel
 
 
-def rate(simulator, config, walks: list[np.ndarray]) -> tuple[float, np.ndarray]:
-    """Env steps per CPU-second of ``simulator`` over ``walks`` (after a few warm-up steps,
-    which compile its kernels) and the heights after the last walk."""
-    batch = walks[0].shape[1]
-    sim = simulator(config, batch_size=batch)
-    sim.reset()
-    for pos in walks[0][:3]:
-        sim.step(pos)
-    cpu = 0.0
-    for walk in walks:
-        sim.reset()
-        start = time.process_time()
-        for pos in walk:
-            sim.step(pos)
-        cpu += time.process_time() - start
-    return sum(w.shape[0] * w.shape[1] for w in walks) / cpu, sim.heights.copy()
+def rate(simulator, config, batch: int, episodes: int, seed: int) -> tuple[float, np.ndarray]:
+    """Env steps per CPU-second of ``simulator`` over ``sim_throughput``'s walks of ``seed``
+    (the same walks for every simulator) and every box's heights after the last one."""
+    bench.SandSim = simulator  # time_sandshape builds its simulator by this name
+    try:
+        timing = bench.time_sandshape(config, batch, episodes, np.random.default_rng(seed))
+    finally:
+        bench.SandSim = SandSim
+    return timing.rates()[1], timing.heights
 
 
 def main() -> None:
@@ -76,17 +67,14 @@ def main() -> None:
         ratios = []
         for model in args.model:
             for batch, episodes in ((1, args.episodes_b1), (256, args.episodes_b256)):
-                rng = np.random.default_rng(args.seed)
-                walks = [
-                    random_tool_walk(
-                        rng, batch, STEPS, SandConfig.of(model), max_increment=MAX_INCREMENT
-                    )
-                    for _ in range(episodes)
-                ]
                 old, new = [], []
                 for _ in range(args.repeats):
-                    old_rate, old_heights = rate(then.SandSim, then.SandConfig.of(model), walks)
-                    new_rate, new_heights = rate(SandSim, SandConfig.of(model), walks)
+                    old_rate, old_heights = rate(
+                        then.SandSim, then.SandConfig.of(model), batch, episodes, args.seed
+                    )
+                    new_rate, new_heights = rate(
+                        SandSim, SandConfig.of(model), batch, episodes, args.seed
+                    )
                     old.append(old_rate)
                     new.append(new_rate)
                 ratio = float(np.median(new) / np.median(old))

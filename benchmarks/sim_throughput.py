@@ -58,7 +58,7 @@ def random_moves(
 class Timing:
     """Per-episode timings of one batch size: wall-clock and CPU seconds (all threads of this
     process), the moves, the share of episode ends with the tool in the sand, the worst volume
-    drift and the unconverged settlings."""
+    drift, the unconverged settlings and the final heights."""
 
     wall: list[float] = field(default_factory=list)
     cpu: list[float] = field(default_factory=list)
@@ -66,6 +66,7 @@ class Timing:
     in_sand: float = 0.0
     drift: float = 0.0
     unconverged: int = 0
+    heights: np.ndarray | None = None  # every box's heights after the last episode
 
     def rates(self, episodes: int | None = None) -> tuple[float, float]:
         """Env steps per second (wall clock, per CPU-second) over the first ``episodes``."""
@@ -100,6 +101,7 @@ def time_sandshape(
         drift = float(np.max(np.abs(sim.volume() - volume0) / volume0))
         timing.drift = max(timing.drift, drift)
     timing.in_sand = in_sand / (batch * episodes)
+    timing.heights = sim.heights.copy()
     return timing
 
 
