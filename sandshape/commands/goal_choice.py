@@ -2,8 +2,8 @@
 ``validation``).
 
 ``validation`` is the part of the shipped training set that training holds out for its
-validation episodes (:func:`sandshape.rl.validation.split_goals` with the default
-``TrainConfig`` seed and fraction): the goals on which every default chosen by measurement is
+validation episodes (:func:`sandshape.goals.split.split_apart` with the default
+``TrainConfig`` fraction: whole groups of near-duplicates, so none is left in training): the goals on which every default chosen by measurement is
 chosen (B-CPP's depth rule, MPC's presets, RL checkpoints), so that the test set is touched
 only for the reported table.
 """
@@ -21,11 +21,10 @@ SHIPPED_NAMES = ("test", "train", "validation")
 def validation_goal_set() -> GoalSet:
     """The validation goals: held out of the shipped training set as training holds them out."""
     from sandshape.goals import load_shipped_goals
+    from sandshape.goals.split import split_apart
     from sandshape.rl.config import TrainConfig
-    from sandshape.rl.validation import split_goals
 
-    defaults = TrainConfig()
-    return split_goals(load_shipped_goals("train"), defaults.val_fraction, defaults.seed)[1]
+    return split_apart(load_shipped_goals("train"), TrainConfig().val_fraction)[1]
 
 
 def goal_file(choice: str | Path | None, default: str = "test") -> Path:

@@ -80,6 +80,12 @@ def train(
     teacher: str = typer.Option(
         None, "--teacher", help="dagger: the labelling planner (default mpc:oracle=true)."
     ),
+    hold_out_family: str = typer.Option(
+        None,
+        "--hold-out-family",
+        help="Leave this goal family out of training and validation (a "
+        "leave-one-family-out generalisation run).",
+    ),
     require_clean: bool = typer.Option(
         False,
         "--require-clean",
@@ -160,6 +166,7 @@ def train(
             height_source=height_source,
             robot=robot,
             sand_model=sand_model,
+            hold_out_family=hold_out_family,
         )
     elif recipe != "rl":
         raise ConfigError(f"unknown recipe {recipe!r}; choose from rl, dagger")
@@ -183,6 +190,7 @@ def train(
             height_source=height_source,
             robot=robot,
             sand_model=sand_model,
+            hold_out_family=hold_out_family,
         )
         trainer = Trainer(config, out, **run_options)
     result = trainer.run()

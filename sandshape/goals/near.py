@@ -56,6 +56,17 @@ def _frames(heights: np.ndarray, h0: float, size: int | None = None) -> tuple[np
     return padded[np.arange(len(delta))[:, None, None], r, k], c
 
 
+def _extents(frames: np.ndarray) -> np.ndarray:
+    """``(N,)`` the side of the smallest top-left square of each frame that holds its changes."""
+    changed = frames != 0
+    return np.maximum(_last_index(changed.any(axis=2)), _last_index(changed.any(axis=1)))
+
+
+def _last_index(marks: np.ndarray) -> np.ndarray:
+    """``(N,)`` one past the last True of each row of ``marks`` ``(N, C)`` (0 for none)."""
+    return np.where(marks.any(axis=1), marks.shape[1] - marks[:, ::-1].argmax(axis=1), 0)
+
+
 def _symmetries(frames: np.ndarray) -> np.ndarray:
     """The 8 flips and rotations of every frame, each moved back to the frame's top-left,
     ``(N, 8, C, C)``."""
@@ -118,6 +129,7 @@ class NearIndex:
     def _prepare(self, size: int) -> None:
         self.size = size
         frames = _frames(self.reference.heights, self.reference.h0, size)[0]
+        self._extent = _extents(frames)
         self._b8 = _symmetries(frames)
         self._parts = _sorted_parts(frames)
 
@@ -146,7 +158,7 @@ class NearIndex:
         if size > self.size:
             self._prepare(size)
         a = _frames(heights, h0, self.size)[0]
-        parts_a = _sorted_parts(a)
+        parts_a, extent_a = _sorted_parts(a), _extents(a)
         found: list[tuple[int, float] | None] = []
         for i in range(len(a)):
             bound = np.abs(self._parts - parts_a[i]).max(axis=(1, 2))
@@ -159,13 +171,47 @@ class NearIndex:
                 part = order[start : start + CHUNK]
                 if bound[part[0]] > min(best, within):
                     break  # no later pair can come nearer than the nearest found
-                dist = _exact(np.broadcast_to(a[i], (part.size, *a.shape[1:])), self._b8[part])
+                dist = self._exact(a[i], extent_a[i], part)
                 k = int(dist.argmin())
                 if dist[k] < best:
                     best, best_j = float(dist[k]), int(part[k])
                 if first and best <= within:
                     break
             found.append((best_j, best) if best <= within else None)
+        return found
+
+
+    def _exact(self, a: np.ndarray, extent: int, part: np.ndarray) -> np.ndarray:
+        """Distances of frame ``a`` (of extent ``extent``) to reference goals ``part``, on frames
+        cropped to the largest extent among them: every change lies in the top-left corner
+        of its frame, so the crop loses nothing and saves most of the shifts."""
+        c = max(int(extent), int(self._extent[part].max()), 1)
+        b8 = self._b8[part][:, :, :c, :c]
+        return _exact(np.broadcast_to(a[:c, :c], (part.size, c, c)), b8)
+
+    def within(self, heights: np.ndarray, h0: float, tol: float = RULE_TOL) -> list[np.ndarray]:
+        """Per goal of ``heights`` ``(N, H, W)`` [m] every reference index within ``tol`` [m]
+        of it (sorted), each by the exact distance."""
+        if h0 != self.reference.h0:
+            raise ConfigError(
+                f"goals at h0 = {h0} m cannot be compared with h0 = {self.reference.h0} m"
+            )
+        if len(self.reference) == 0 or len(heights) == 0:
+            return [np.zeros(0, dtype=np.int64) for _ in range(len(heights))]
+        size = _frames(heights, h0)[1]
+        if size > self.size:
+            self._prepare(size)
+        a = _frames(heights, h0, self.size)[0]
+        parts_a, extent_a = _sorted_parts(a), _extents(a)
+        found = []
+        for i in range(len(a)):
+            bound = np.abs(self._parts - parts_a[i]).max(axis=(1, 2))
+            candidates = np.flatnonzero(bound <= tol)
+            hits = [
+                part[self._exact(a[i], extent_a[i], part) <= tol]
+                for part in np.array_split(candidates, max(1, -(-candidates.size // CHUNK)))
+            ]
+            found.append(np.concatenate(hits) if hits else np.zeros(0, dtype=np.int64))
         return found
 
 
@@ -222,3 +268,46 @@ def near_duplicates_per_family(
         row["median_mm"] = float(np.median(near) * 1e3) if near.size else None
         rows[str(family)] = row
     return rows
+
+
+def near_duplicate_groups(goals: GoalSet, tol: float = RULE_TOL) -> np.ndarray:
+    """Group label ``(N,)`` of every goal: the connected parts of the graph whose edges join
+    near-duplicates (distance at most ``tol`` [m]), labelled 0, 1, ... in order of first goal.
+
+    Two goals in different groups are never near-duplicates, so a split along groups has no
+    near-duplicate across it.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(goals) == 0:
+        return np.zeros(0, dtype=np.int64)
+    # goals equal under a symmetry and a shift are one shape: search between shapes only
+    frames8 = _symmetries(_frames(goals.heights, goals.h0)[0])
+    flat = frames8.reshape(len(goals) * 8, -1)
+    symmetry_id = np.unique(flat, axis=0, return_inverse=True)[1].reshape(len(goals), 8)
+    shapes, first_goal, shape_of = np.unique(
+        symmetry_id.min(axis=1), return_index=True, return_inverse=True
+    )
+    distinct = subset(goals, first_goal)
+    neighbours = NearIndex(distinct).within(distinct.heights, distinct.h0, tol)
+    rows = np.repeat(np.arange(shapes.size), [n.size for n in neighbours])
+    cols = np.concatenate(neighbours)
+    graph = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(shapes.size,) * 2)
+    labels = connected_components(graph, directed=False)[1][shape_of.ravel()]
+    # relabel in order of each group's first goal, so labels do not depend on scipy's order
+    _, first = np.unique(labels, return_index=True)
+    order = np.argsort(np.argsort(first))
+    return order[labels]
+
+
+def subset(goals: GoalSet, index: np.ndarray) -> GoalSet:
+    """The goals at ``index``, as a set of their own."""
+    return GoalSet(
+        goals.heights[index],
+        goals.families[index],
+        goals.seeds[index],
+        [goals.params[i] for i in index],
+        goals.cell_size,
+        goals.h0,
+    )

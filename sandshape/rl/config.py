@@ -91,6 +91,16 @@ TRAIN_BOUNDS: dict[str, tuple[float, float]] = {
 }
 
 
+def check_hold_out_family(family: str) -> None:
+    """Refuse a ``hold_out_family`` that names no goal family ("" holds none out)."""
+    from sandshape.goals.families import family_names
+
+    if family and family not in family_names():
+        raise ConfigError(
+            f"unknown goal family {family!r} to hold out; choose from {', '.join(family_names())}"
+        )
+
+
 def check_fields(config: Any, bounds: dict[str, tuple[float, float]]) -> None:
     """Types and ``bounds`` of every field of a training config dataclass (and its
     ``net_arch``), each failure one line with the field, value and bound (a config.json of a
@@ -150,7 +160,7 @@ class TrainConfig:
     envs : int
         Boxes in the one batched VecEnv.
     seed : int
-        Seed of the network initialisation, the episode draws and the validation split.
+        Seed of the network initialisation and the episode draws.
     buffer_size : int
         Replay capacity [transitions].
     batch_size : int
@@ -208,7 +218,12 @@ class TrainConfig:
     eval_episodes : int
         Validation episodes (paired, from the validation split of the training goals).
     val_fraction : float
-        Share of the training goals held out for validation.
+        Share of each family of the training goals held out for validation, by whole groups
+        of near-duplicates (:func:`sandshape.goals.split.split_apart`; the split is the same
+        for every seed).
+    hold_out_family : str
+        A goal family left out of training and validation ("": none), for a
+        leave-one-family-out generalisation run.
     height_source : str
         What the policy observes, with its options: "privileged" or e.g.
         "reconstructed:noise=on" (``EnvConfig.height_source`` and its options).
@@ -259,6 +274,7 @@ class TrainConfig:
     robot: str = "kinematic"
     sand_model: str = "v2"
     val_fraction: float = 0.1
+    hold_out_family: str = ""
     observation: str = "height_diff"
 
     def __post_init__(self) -> None:
@@ -297,6 +313,7 @@ class TrainConfig:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 < self.val_fraction < 1.0:
             raise ConfigError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
+        check_hold_out_family(self.hold_out_family)
         if self.reward_scale <= 0 or self.learning_rate <= 0:
             raise ConfigError("reward_scale and learning_rate must be > 0")
         if self.demos * 40 >= self.buffer_size:

@@ -14,7 +14,7 @@ from sandshape.episodes.methods import make_strategy
 from sandshape.episodes.strategy import Strategy, Teacher
 from sandshape.errors import ConfigError
 from sandshape.policy.spec import HeadSpec
-from sandshape.rl.config import check_fields, encoder_spec
+from sandshape.rl.config import check_fields, check_hold_out_family, encoder_spec
 from sandshape.sim import SandConfig
 
 RECIPE = "dagger"
@@ -67,7 +67,7 @@ class DaggerConfig:
     envs : int
         Boxes rolled out together in one batched core.
     seed : int
-        Seed of the network, the training episodes and the validation split.
+        Seed of the network and the training episodes.
     encoder : str
         Encoder name (``sandshape.rl.config.ENCODERS``); "patch" sees every cell.
     net_arch : tuple of int
@@ -92,7 +92,12 @@ class DaggerConfig:
     eval_episodes : int
         Validation episodes (paired, from the held-out training goals) after every round.
     val_fraction : float
-        Share of the training goals held out for validation.
+        Share of each family of the training goals held out for validation, by whole groups
+        of near-duplicates (:func:`sandshape.goals.split.split_apart`; the split is the same
+        for every seed).
+    hold_out_family : str
+        A goal family left out of training and validation ("": none), for a
+        leave-one-family-out generalisation run.
     height_source, robot : str
         What the learner observes and what moves the tool (``EnvConfig`` names and options).
     sand_model : str
@@ -122,6 +127,7 @@ class DaggerConfig:
     noise: float = 0.0
     eval_episodes: int = 100
     val_fraction: float = 0.1
+    hold_out_family: str = ""
     height_source: str = "privileged"
     robot: str = "kinematic"
     sand_model: str = "v2"
@@ -132,6 +138,7 @@ class DaggerConfig:
         object.__setattr__(self, "net_arch", tuple(self.net_arch))
         if not 0.0 < self.val_fraction < 1.0:
             raise ConfigError(f"val_fraction must lie in (0, 1), got {self.val_fraction}")
+        check_hold_out_family(self.hold_out_family)
         if self.min_fit_steps > self.max_fit_steps:
             raise ConfigError("min_fit_steps must be <= max_fit_steps")
         encoder_spec(self.encoder)

@@ -43,7 +43,9 @@ from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
 from sandshape.rl.demos import collect_demonstrations
 from sandshape.rl.encoders import policy_kwargs
-from sandshape.rl.validation import split_goals, validate
+from sandshape.goals.near import subset
+from sandshape.goals.split import split_apart
+from sandshape.rl.validation import validate
 
 BEST_POLICY = "best.safetensors"
 LAST_POLICY = "policy.safetensors"
@@ -318,7 +320,10 @@ class RunFolder:
         self.progress = progress
         self.max_minutes = max_minutes
         goals = goals if goals is not None else load_default_goals("train")
-        self.train_goals, self.val_goals = split_goals(goals, config.val_fraction, config.seed)
+        if config.hold_out_family:
+            kept = np.flatnonzero(np.asarray(goals.families) != config.hold_out_family)
+            goals = subset(goals, kept)
+        self.train_goals, self.val_goals = split_apart(goals, config.val_fraction)
         self.env_config = config.env_config()
         self.history: list[dict] = []
         self.reference: dict[str, float] = {}

@@ -16,24 +16,6 @@ RETURN_KEY = "episode_return"
 """Key of the mean episode return in a validation's metrics."""
 
 
-def split_goals(goals: GoalSet, fraction: float, seed: int) -> tuple[GoalSet, GoalSet]:
-    """``(train, validation)`` parts of a goal set, a seeded random ``fraction`` held out."""
-    order = np.random.default_rng([seed, 0x5A11D]).permutation(len(goals))
-    n_val = max(1, round(fraction * len(goals)))
-    return _subset(goals, np.sort(order[n_val:])), _subset(goals, np.sort(order[:n_val]))
-
-
-def _subset(goals: GoalSet, index: np.ndarray) -> GoalSet:
-    return GoalSet(
-        goals.heights[index],
-        goals.families[index],
-        goals.seeds[index],
-        [goals.params[i] for i in index],
-        goals.cell_size,
-        goals.h0,
-    )
-
-
 def validate(
     strategy: Strategy,
     goals: GoalSet,
