@@ -3,9 +3,9 @@
 
 ``validation`` is the part of the shipped training set that training holds out for its
 validation episodes (:func:`sandshape.goals.split.split_apart` with the default
-``TrainConfig`` fraction: whole groups of near-duplicates, so none is left in training): the goals on which every default chosen by measurement is
-chosen (B-CPP's depth rule, MPC's presets, RL checkpoints), so that the test set is touched
-only for the reported table.
+``TrainConfig`` fraction: whole groups of near-duplicates, so none is left in training): the
+goals on which every default chosen by measurement is chosen (B-CPP's depth rule, MPC's
+presets, RL checkpoints), so that the test set is touched only for the reported table.
 """
 
 from __future__ import annotations

@@ -180,7 +180,6 @@ class NearIndex:
             found.append((best_j, best) if best <= within else None)
         return found
 
-
     def _exact(self, a: np.ndarray, extent: int, part: np.ndarray) -> np.ndarray:
         """Distances of frame ``a`` (of extent ``extent``) to reference goals ``part``, on frames
         cropped to the largest extent among them: every change lies in the top-left corner

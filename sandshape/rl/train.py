@@ -32,6 +32,8 @@ from sandshape.env.sand_env import load_default_goals
 from sandshape.episodes.metrics import PAPER_METRICS
 from sandshape.errors import ConfigError, PolicyFileError, Terminated, raise_terminated
 from sandshape.goals import GoalSet
+from sandshape.goals.near import subset
+from sandshape.goals.split import split_apart
 from sandshape.planners.bcpp import BcppStrategy
 from sandshape.policy.algos import algorithm, algorithm_of
 from sandshape.policy.file import LoadedPolicy, PolicySpec
@@ -43,8 +45,6 @@ from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
 from sandshape.rl.demos import collect_demonstrations
 from sandshape.rl.encoders import policy_kwargs
-from sandshape.goals.near import subset
-from sandshape.goals.split import split_apart
 from sandshape.rl.validation import validate
 
 BEST_POLICY = "best.safetensors"

@@ -3,14 +3,13 @@ validation goals; an unknown family is refused."""
 
 import numpy as np
 import pytest
+from rl_helpers import tiny_config
 
 from sandshape.errors import ConfigError
 from sandshape.goals import load_shipped_goals
 from sandshape.goals.near import subset
 from sandshape.rl.dagger_config import DaggerConfig
 from sandshape.rl.train import Trainer
-
-from rl_helpers import tiny_config
 
 
 def test_the_held_out_family_is_left_out_of_training_and_validation(tmp_path):
