@@ -29,11 +29,16 @@ def train(
     recipe: str = typer.Option(
         "rl",
         "--recipe",
-        help="'rl' (off-policy RL with a planner warm start, --preset/--variant) or 'dagger' "
-        "(the MPC planner labels the learner's states; binned actions and a stop).",
+        help="'rl' (off-policy RL with a planner warm start, --preset/--variant), 'residual' "
+        "(TQC learns a correction added to B-CPP's action, starting at B-CPP: the rl recipe "
+        "with --preset residual) or 'dagger' (the MPC planner labels the learner's states; "
+        "binned actions and a stop).",
     ),
     preset: str = typer.Option(
-        "fast", "--preset", help="'paper' (the paper's hyperparameters) or 'fast' (CPU preset)."
+        None,
+        "--preset",
+        help="'paper' (the paper's hyperparameters), 'fast' (CPU preset, the rl recipe's "
+        "default) or 'residual' (the residual recipe's).",
     ),
     variant: str = typer.Option(
         None, "--variant", help="A paper variant: DELTA, PROG, NO-M, ABL-CNN, ABL-IMG, SAC, TD3."
@@ -140,8 +145,9 @@ def train(
         )
     run_options = {"command": command, "progress": progress, "max_minutes": minutes}
     chosen = recipe_of(resume) if resume is not None else recipe.strip().lower()
-    rl_only = {"--variant": variant, "--algo": algo, "--demos": demos}
-    only_with("--recipe rl", chosen == "rl", rl_only)
+    recipe = chosen
+    rl_only = {"--variant": variant, "--algo": algo, "--demos": demos, "--preset": preset}
+    only_with("--recipe rl or residual", chosen in ("rl", "residual"), rl_only)
     dagger_only = {"--rounds": rounds, "--teacher": teacher, "--first-episodes": first_episodes}
     only_with("--recipe dagger", chosen == "dagger", dagger_only)
     if resume is not None and recipe_of(resume) == "dagger":
@@ -168,9 +174,11 @@ def train(
             sand_model=sand_model,
             hold_out_family=hold_out_family,
         )
-    elif recipe != "rl":
-        raise ConfigError(f"unknown recipe {recipe!r}; choose from rl, dagger")
+    elif recipe not in ("rl", "residual"):
+        raise ConfigError(f"unknown recipe {recipe!r}; choose from rl, residual, dagger")
     else:
+        if preset is None:
+            preset = "residual" if recipe == "residual" else "fast"
         config = variant_config(
             preset,
             variant,
@@ -192,6 +200,8 @@ def train(
             sand_model=sand_model,
             hold_out_family=hold_out_family,
         )
+        if recipe == "residual" and config.residual() is None:
+            raise ConfigError(f"--recipe residual needs a residual preset, not {preset!r}")
         trainer = Trainer(config, out, **run_options)
     result = trainer.run()
     _print_result(console, result)

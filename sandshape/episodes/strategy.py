@@ -16,6 +16,16 @@ LIFT = np.array([0.0, 0.0, 1.0])
 """The lift-out action: straight up at full speed (a planner's action once its work is done)."""
 
 
+def lift_actions(ee_pos_norm: np.ndarray, env: EnvConfig) -> np.ndarray:
+    """``(B, 3)`` lift-out actions from normalised tool positions: straight up, at most one
+    full step, to the top of the workspace (as the MPC planner lifts once it has stopped)."""
+    from sandshape.env.observations import denormalise_position
+
+    z = denormalise_position(ee_pos_norm, env)[:, 2]
+    lift = np.clip((env.workspace_height - z) / env.max_delta, 0.0, 1.0)
+    return LIFT[None, :] * lift[:, None]
+
+
 @dataclass(frozen=True)
 class EpisodeBatch:
     """What a strategy is told about B episodes when they start.

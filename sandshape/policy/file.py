@@ -27,6 +27,7 @@ from sandshape.env.observations import observation_space
 from sandshape.errors import ConfigError, PolicyFileError
 from sandshape.policy.algos import ALGORITHMS, algorithm
 from sandshape.policy.network import NumpyActor, expected_shapes
+from sandshape.policy.residual import ResidualSpec
 from sandshape.policy.serialize import env_config_from_dict, env_config_to_dict
 from sandshape.policy.spec import MAX_LAYER_WIDTH, MAX_LAYERS, EncoderSpec, HeadSpec
 
@@ -40,7 +41,11 @@ MAX_ACTOR_WEIGHTS = 20_000_000
 FORMAT = "sandshape-policy"
 VERSION = 2
 """Format version written for a policy with a binned head; one without is written as 1."""
-READ_VERSIONS = (1, 2)
+RESIDUAL_VERSION = 3
+"""Format version of a residual policy (an SB3 actor whose action is a correction added to a
+base planner's): a reader that predates it refuses the file instead of running the correction
+as if it were the action."""
+READ_VERSIONS = (1, 2, 3)
 META_KEY = "sandshape"
 CLONED_ALGO = "dagger"
 """``algo`` of a policy with a binned head (:mod:`sandshape.rl.heads`), trained by
@@ -54,7 +59,9 @@ class PolicySpec:
     """What rebuilds an actor: algorithm, encoder, heads and the environment's settings.
 
     ``head`` is None for an SB3 actor (TD3, TQC, SAC) and a :class:`HeadSpec` for a binned
-    policy with a stop (``algo`` "dagger").
+    policy with a stop (``algo`` "dagger"). ``residual`` is None for a policy whose action is
+    executed as it is, and a :class:`~sandshape.policy.residual.ResidualSpec` for an SB3 actor
+    whose action corrects a base planner's (the residual recipe).
     """
 
     algo: str
@@ -62,10 +69,20 @@ class PolicySpec:
     net_arch: tuple[int, ...]
     env_config: EnvConfig
     head: HeadSpec | None = None
+    residual: ResidualSpec | None = None
+
+    @property
+    def version(self) -> int:
+        """The format version a file of this spec is written with."""
+        if self.residual is not None:
+            return RESIDUAL_VERSION
+        return VERSION if self.head is not None else 1
 
     def to_dict(self) -> dict[str, Any]:
         rows, cols = self.env_config.sand.grid_shape
         head = {} if self.head is None else {"head": self.head.to_dict()}
+        if self.residual is not None:
+            head["residual"] = self.residual.to_dict()
         return {
             **head,
             "algo": self.algo,
@@ -90,6 +107,7 @@ class PolicySpec:
         try:
             algo = header["algo"]
             head = HeadSpec(**header["head"]) if "head" in header else None
+            residual = ResidualSpec(**header["residual"]) if "residual" in header else None
             if algo not in ALGORITHMS and not (algo == CLONED_ALGO and head is not None):
                 raise ConfigError(f"unknown algorithm {algo!r}")
             encoder = EncoderSpec(**header["encoder"])
@@ -112,7 +130,7 @@ class PolicySpec:
                 )
             outputs = head.outputs if head is not None else 6
             _check_network_size(encoder, tuple(net_arch), (rows, cols), outputs)
-            spec = cls(algo, encoder, tuple(net_arch), env_config, head)
+            spec = cls(algo, encoder, tuple(net_arch), env_config, head, residual)
             _check_agreement(header, spec)
         except (KeyError, TypeError, ValueError, OverflowError) as err:
             detail = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
@@ -134,11 +152,14 @@ def _check_agreement(header: dict[str, Any], spec: PolicySpec) -> None:
             f"algo {spec.algo!r} {'with' if binned else 'without'} a binned head (a binned head "
             f"belongs to algo {CLONED_ALGO!r} only)"
         )
-    version = VERSION if binned else 1
+    if binned and spec.residual is not None:
+        raise ConfigError("a binned policy cannot be a residual (its stop is its own)")
+    version = spec.version
     if header.get("version") != version:
+        kind = "binned" if binned else ("residual" if spec.residual is not None else "SB3")
         raise ConfigError(
-            f"version {header.get('version')} contradicts its {'binned' if binned else 'SB3'} "
-            f"actor, which is version {version}"
+            f"version {header.get('version')} contradicts its {kind} actor, which is version "
+            f"{version}"
         )
     stated, derived = header.get("observation"), spec.to_dict()["observation"]
     if not isinstance(stated, dict) or set(stated) != set(derived):

@@ -13,10 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sandshape.env.config import EnvConfig
-from sandshape.episodes.strategy import LIFT, EpisodeBatch, Strategy
+from sandshape.episodes.strategy import EpisodeBatch, Strategy, lift_actions
 from sandshape.errors import ConfigError, PolicyFileError
 from sandshape.policy.file import LoadedPolicy, load_policy, read_header
 from sandshape.policy.network import sigmoid, softmax
+from sandshape.policy.residual import BaseActions, compose
 from sandshape.policy.shipped import DEFAULT_POLICY, policy_path, shipped_policies
 
 
@@ -63,16 +64,6 @@ def recorded_stop_threshold(header: dict) -> float:
 # Settings that change what the policy sees or what its actions do: they must match training.
 _OBSERVATION_FIELDS = ("max_delta", "height_diff_scale_mm", "observation", "depth_image_size")
 _SAND_FIELDS = ("grid_shape", "cell_size", "h0", "tool_size")
-
-
-def lift_actions(ee_pos_norm: np.ndarray, env: EnvConfig) -> np.ndarray:
-    """``(B, 3)`` lift-out actions from normalised tool positions: straight up, at most one
-    full step, to the top of the workspace (as the MPC planner lifts once it has stopped)."""
-    from sandshape.env.observations import denormalise_position
-
-    z = denormalise_position(ee_pos_norm, env)[:, 2]
-    lift = np.clip((env.workspace_height - z) / env.max_delta, 0.0, 1.0)
-    return LIFT[None, :] * lift[:, None]
 
 
 def shipped_policies_for(env: EnvConfig) -> list[str]:
@@ -154,6 +145,12 @@ class RlStrategy(Strategy):
         self._rngs = batch.rngs
         self._env = env
         self.horizon = np.full(batch.size, env.max_steps, dtype=np.int64)
+        self.base = None
+        if self.policy.spec.residual is not None:
+            self.base = BaseActions(self.policy.spec.residual)
+            self.base.reset(batch, obs)
+            # never shorter than the base planner's own episode: a zero correction is the planner
+            self.horizon = np.maximum(self.horizon, self.base.planner.horizon)
         if self.policy.spec.head is not None:
             from sandshape.planners.mpc.strategy import LIFT_RESERVE
 
@@ -164,6 +161,9 @@ class RlStrategy(Strategy):
 
     stop_rule: StopRule | None = None
     """A binned policy's absorbing stop (:class:`StopRule`), else None."""
+    base: BaseActions | None = None
+    """A residual policy's base planner (:class:`~sandshape.policy.residual.BaseActions`),
+    else None."""
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self.stop_rule is not None:
@@ -171,7 +171,11 @@ class RlStrategy(Strategy):
         noise = None
         if not self.config.deterministic:  # each episode's own generator: reproducible
             noise = np.stack([rng.standard_normal(3) for rng in self._rngs])
-        return self.policy.network.act(obs, noise)
+        actions = self.policy.network.act(obs, noise)
+        if self.base is not None:
+            scale = self.policy.spec.residual.scale  # type: ignore[union-attr]
+            actions = compose(self.base.act(obs), actions, scale)
+        return actions
 
     def _act_binned(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """The most probable bins (or a draw from them), lifting out for good once stopped."""

@@ -20,7 +20,7 @@ from sandshape.env.config import EnvConfig
 from sandshape.env.observations import action_space, observation_space
 from sandshape.errors import ConfigError, PolicyFileError
 from sandshape.policy.algos import algorithm
-from sandshape.policy.file import FORMAT, META_KEY, VERSION, LoadedPolicy, PolicySpec
+from sandshape.policy.file import FORMAT, META_KEY, LoadedPolicy, PolicySpec
 from sandshape.rl.encoders import MapEncoder
 from sandshape.rl.heads import BinnedPolicy
 
@@ -58,8 +58,7 @@ def save_policy(
     from safetensors.torch import save
 
     tensors = {k: v.detach().cpu().contiguous().clone() for k, v in actor.state_dict().items()}
-    version = VERSION if spec.head is not None else 1
-    header = {"format": FORMAT, "version": version, **spec.to_dict(), "provenance": provenance}
+    header = {"format": FORMAT, "version": spec.version, **spec.to_dict(), "provenance": provenance}
     metadata = {META_KEY: json.dumps(header, sort_keys=True)}
     return write_bytes_atomic(path, save(tensors, metadata=metadata))
 

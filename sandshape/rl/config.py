@@ -13,6 +13,7 @@ from typing import Any
 from sandshape.env.config import EnvConfig, RewardConfig, ShapingReward
 from sandshape.errors import ConfigError
 from sandshape.policy.algos import algorithm
+from sandshape.policy.residual import ResidualSpec
 from sandshape.policy.spec import MAX_LAYER_WIDTH, MAX_LAYERS, EncoderSpec
 from sandshape.sim import SandConfig
 
@@ -88,6 +89,7 @@ TRAIN_BOUNDS: dict[str, tuple[float, float]] = {
     "eval_every": (1, 10**10),
     "eval_episodes": (1, 10**5),
     "val_fraction": (0.0, 1.0),
+    "residual_scale": (0.0, 2.0),
 }
 
 
@@ -234,6 +236,14 @@ class TrainConfig:
     observation : str
         The map beside the masks: "height_diff" or "depth_image" (ABL-IMG; needs a
         reconstructed height source, whose camera takes the image).
+    residual_base : str
+        "" (default): the actor's action is executed. A planner's method spec (e.g.
+        "bcpp:tool_depth=lowest"): residual RL, the actor's action is a correction added to
+        that planner's action (:mod:`sandshape.rl.residual`), its last layer starts at zero
+        so the untrained policy is the planner, and the demonstrations are the planner's own
+        episodes with a zero correction.
+    residual_scale : float
+        A residual's correction weight: the actor's action in [-1, 1] times this is added.
     """
 
     algo: str = "tqc"
@@ -276,9 +286,12 @@ class TrainConfig:
     val_fraction: float = 0.1
     hold_out_family: str = ""
     observation: str = "height_diff"
+    residual_base: str = ""
+    residual_scale: float = 0.5
 
     def __post_init__(self) -> None:
         check_fields(self, TRAIN_BOUNDS)
+        self.residual()  # an unknown base planner or a bad scale fails here
         object.__setattr__(self, "net_arch", tuple(int(v) for v in self.net_arch))
         reward = "progressive" if self.reward == "prog" else self.reward
         try:
@@ -318,6 +331,12 @@ class TrainConfig:
             raise ConfigError("reward_scale and learning_rate must be > 0")
         if self.demos * 40 >= self.buffer_size:
             raise ConfigError("the demonstrations must leave room in the replay buffer")
+
+    def residual(self) -> ResidualSpec | None:
+        """The residual's base planner and scale, or None when the action is executed."""
+        if not self.residual_base:
+            return None
+        return ResidualSpec(self.residual_base, self.residual_scale)
 
     @property
     def update_to_data(self) -> float:
@@ -398,6 +417,38 @@ PRESETS: dict[str, dict[str, Any]] = {
         bc_regularise=4,
         critic_warmup=1000,
         eval_every=16_000,
+    ),
+    # Residual RL on B-CPP (`--recipe residual`): TQC and the DELTA reward, as the paper's
+    # DELTA runs, learning a correction of B-CPP's action (at most half a full step per axis)
+    # from a zero start, so step 0 is B-CPP. The demonstrations are B-CPP's own episodes (zero
+    # corrections) for the critic to warm up on with the actor frozen (no cloning: the actor
+    # already is B-CPP), and one cloning step towards the zero correction per VecEnv step keeps
+    # the actor near B-CPP until the critic has learnt where to leave it (TD3+BC's role).
+    "residual": dict(
+        algo="tqc",
+        reward="delta",
+        movement=True,
+        encoder="compact",
+        envs=32,
+        buffer_size=200_000,
+        batch_size=256,
+        learning_rate=1e-4,
+        net_arch=(256, 256),
+        learning_starts=0,
+        train_freq=1,
+        gradient_steps=2,
+        reward_scale=0.01,
+        ent_coef="auto_0.01",
+        action_noise=0.1,
+        torch_threads=1,
+        demos=1024,
+        bc_steps=0,
+        demo_noise=0.2,
+        bc_regularise=4,
+        critic_warmup=1000,
+        eval_every=4_096,
+        residual_base="bcpp:tool_depth=lowest",
+        residual_scale=0.5,
     ),
 }
 """``--preset`` name -> option overrides of :class:`TrainConfig`."""

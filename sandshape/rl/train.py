@@ -43,8 +43,9 @@ from sandshape.rl.actor import save_policy, snapshot
 from sandshape.rl.buffer import CompactReplayBuffer
 from sandshape.rl.config import TrainConfig, encoder_spec
 from sandshape.rl.curve import plot_learning_curve
-from sandshape.rl.demos import collect_demonstrations
+from sandshape.rl.demos import DemoStats, collect_demonstrations
 from sandshape.rl.encoders import policy_kwargs
+from sandshape.rl.residual import ResidualVecEnv, collect_base_rollouts, zero_correction
 from sandshape.rl.validation import validate
 
 BEST_POLICY = "best.safetensors"
@@ -120,7 +121,9 @@ def build_model(config: TrainConfig, env, tensorboard: Path | None):
     if algo.entropy:
         algo_kwargs["ent_coef"] = config.ent_coef
     noise = None
-    if config.action_noise > 0:
+    # a residual's stochastic actor explores with its own std (started at action_noise by
+    # zero_correction): added noise on top would drown the planner it starts as
+    if config.action_noise > 0 and not (config.residual() and algo.stochastic):
         noise = NormalActionNoise(np.zeros(3), np.full(3, config.action_noise))
     model = algo.model_class()(
         "MultiInputPolicy",
@@ -151,7 +154,11 @@ def build_model(config: TrainConfig, env, tensorboard: Path | None):
 def policy_spec(config: TrainConfig) -> PolicySpec:
     """What a policy file of this run records to rebuild its actor."""
     return PolicySpec(
-        config.algo, encoder_spec(config.encoder), config.net_arch, config.env_config()
+        config.algo,
+        encoder_spec(config.encoder),
+        config.net_arch,
+        config.env_config(),
+        residual=config.residual(),
     )
 
 
@@ -411,7 +418,13 @@ class Trainer(RunFolder):
         vec = SandShapingVecEnv(cfg.envs, self.env_config, goals=self.train_goals)
         vec.seed(cfg.seed)
         env = ScaledReward(vec, cfg.reward_scale)
+        residual = cfg.residual()
+        if residual is not None:
+            env = ResidualVecEnv(env, residual, cfg.seed)
         self.model = build_model(cfg, env, self.out / "tensorboard")
+        if residual is not None:
+            # before any update the policy is its base planner (a resumed run loads its own)
+            zero_correction(self.model, max(cfg.action_noise, 1e-3))
         self.out.mkdir(parents=True, exist_ok=True)
         if self._resuming:
             meta = ckpt.load_checkpoint(self.model, self.out)
@@ -446,22 +459,30 @@ class Trainer(RunFolder):
         cfg = self.config
         rng = np.random.default_rng([cfg.seed, 0xDE305])
         t0 = time.perf_counter()
-        stats = collect_demonstrations(
-            self.model.replay_buffer,
-            self.train_goals,
-            self.env_config,
-            cfg.demos,
-            rng,
-            cfg.reward_scale,
-            noise=cfg.demo_noise,
-            demonstrator=cfg.demonstrator,
-        )
+        if cfg.residual() is not None:
+            # the base planner's own episodes in the residual MDP: zero corrections, labelled
+            # zero (the actor starts there, so cloning has nothing to do)
+            transitions = collect_base_rollouts(self.model, cfg.demos, rng, cfg.demo_noise)
+            rewards = self.model.replay_buffer.rewards[: transitions // cfg.envs]
+            episodes = transitions // self.env_config.max_steps
+            stats = DemoStats(episodes, transitions, float(rewards.sum() / episodes))
+        else:
+            stats = collect_demonstrations(
+                self.model.replay_buffer,
+                self.train_goals,
+                self.env_config,
+                cfg.demos,
+                rng,
+                cfg.reward_scale,
+                noise=cfg.demo_noise,
+                demonstrator=cfg.demonstrator,
+            )
         self.model.replay_buffer.reserve_demonstrations()
         self.save(buffer=True)  # the demonstrations, once; later saves during cloning skip them
         t1 = time.perf_counter()
         losses = behaviour_clone(
             self.model,
-            cfg.bc_steps,
+            0 if cfg.residual() is not None else cfg.bc_steps,
             cfg.bc_batch_size,
             rng,
             float(np.log(max(cfg.action_noise, 1e-3))),
@@ -471,17 +492,17 @@ class Trainer(RunFolder):
                 phase="bc", bc_step=step, bc_loss=loss, buffer=False
             ),
         )
-        self.bc_steps_done = cfg.bc_steps
+        self.bc_steps_done = len(losses)
         t2 = time.perf_counter()
         warm_up_critic(self.model, cfg.critic_warmup, cfg.batch_size)
         t3 = time.perf_counter()
         self.demo_info = {
-            "demonstrator": cfg.demonstrator,
+            "demonstrator": cfg.residual_base or cfg.demonstrator,
             "episodes": stats.episodes,
             "transitions": stats.transitions,
             "mean_return_scaled": stats.mean_return,
             "collect_s": t1 - t0,
-            "bc_steps": cfg.bc_steps,
+            "bc_steps": len(losses),
             "bc_final_loss": float(np.mean(losses[-50:] or [0.0])),
             "bc_s": t2 - t1,
             "critic_warmup_steps": cfg.critic_warmup,
