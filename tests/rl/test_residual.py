@@ -161,3 +161,36 @@ def test_the_residual_recipe_is_reachable_from_the_command_line(tmp_path):
         app, ["train", "--recipe", "residual", "--preset", "fast", "--out", str(tmp_path / "r")]
     )
     assert ran.exit_code != 0 and "residual preset" in ran.output
+
+
+def test_the_base_keeps_its_schedule_under_a_correction(goals, monkeypatch):
+    """A constant sideways correction keeps the tool a centimetre off each of B-CPP's
+    waypoints: the follower alone would wait at its first one, above the sand, for good; on
+    B-CPP's schedule the base moves on and the tool shapes the goal."""
+    import sandshape.policy.residual as residual
+    from sandshape.episodes.draw import paired_episodes
+    from sandshape.episodes.metrics import episode_metrics
+    from sandshape.episodes.run import rollout
+    from sandshape.episodes.strategy import Strategy
+
+    env_config = residual_config().env_config()
+
+    class Pushed(Strategy):
+        def reset(self, batch, obs):
+            self.base = residual.BaseActions(ResidualSpec("bcpp:tool_depth=lowest", 0.5))
+            self.base.reset(batch, obs)
+            self.horizon = np.full(batch.size, env_config.max_steps)
+
+        def act(self, obs):
+            sideways = np.tile([0.2, 0.2, 0.0], (len(self.horizon), 1))
+            return compose(self.base.act(obs), sideways, 0.5)
+
+    drawn = paired_episodes("rl", goals, np.arange(8), 0, env_config)
+
+    def changed() -> float:
+        ran = rollout(Pushed(), drawn.batch, drawn.sensor_rngs)
+        return float(episode_metrics(drawn.batch, ran)["changed_pct"].mean())
+
+    assert changed() > 90.0
+    monkeypatch.setattr(residual, "LATE_STEPS", 10**9)  # the follower alone
+    assert changed() == 0.0
