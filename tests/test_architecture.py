@@ -23,6 +23,7 @@ LAYERS = {
     "registry": 0,
     "options": 0,
     "text": 0,
+    "provenance": 0,
     "gym_registration": 0,
     "__init__": 0,
     "sim": 1,

@@ -131,8 +131,9 @@ def train(
         console.print(f"policy written to {path}", markup=False)
         return
 
+    from sandshape.provenance import git_revision
     from sandshape.rl.config import variant_config
-    from sandshape.rl.train import Trainer, git_revision
+    from sandshape.rl.train import Trainer
 
     if require_clean and git_revision().endswith("-dirty"):
         raise ConfigError(

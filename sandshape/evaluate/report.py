@@ -14,6 +14,7 @@ from sandshape.episodes.arm_cost import FAIL_CHANGED_PCT
 from sandshape.episodes.metrics import COMPACT_METRICS, METRICS, PAPER_METRICS, REPORTED_METRICS
 from sandshape.evaluate.harness import Evaluation, display_name, family_of_episodes, scored
 from sandshape.evaluate.stats import Summary, mann_whitney_p, significance_stars, wilcoxon_p
+from sandshape.provenance import provenance
 from sandshape.text import plural
 
 METRIC_NAMES = PAPER_METRICS
@@ -244,6 +245,7 @@ def to_json(evaluation: Evaluation, intervals: dict | bool = True) -> dict:
         for method, result in evaluation.results.items()
     }
     return {
+        "provenance": provenance(),
         "config": asdict(evaluation.config),
         "environment": _environment(evaluation),
         "methods": evaluation.methods,

@@ -20,6 +20,7 @@ from sandshape.atomic import atomic_write, real_path, write_text_atomic
 from sandshape.episodes.metrics import PAPER_METRICS, REPORTED_METRICS
 from sandshape.evaluate.harness import Evaluation, scored
 from sandshape.evaluate.stats import wilcoxon_p
+from sandshape.provenance import provenance
 
 #: Summarised per seed besides the paper's metrics.
 EXTRA_METRICS = ("reentries",)
@@ -124,6 +125,7 @@ def write_json(evaluations: list[Evaluation], path: Path, intervals: dict | None
     from sandshape.evaluate.report import to_json
 
     data = {
+        "provenance": provenance(),
         "seeds": [e.config.seed for e in evaluations],
         "config": asdict(evaluations[0].config) | {"seed": None},
         "over_seeds": seed_rows(evaluations),

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import signal
-import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -38,6 +37,7 @@ from sandshape.planners.bcpp import BcppStrategy
 from sandshape.policy.algos import algorithm, algorithm_of
 from sandshape.policy.file import LoadedPolicy, PolicySpec
 from sandshape.policy.strategy import RlConfig, RlStrategy
+from sandshape.provenance import git_revision
 from sandshape.rl import checkpoint as ckpt
 from sandshape.rl.actor import save_policy, snapshot
 from sandshape.rl.buffer import CompactReplayBuffer
@@ -77,29 +77,6 @@ class _FrozenOptimizer(torch.optim.Optimizer):
 
     def step(self, closure=None):  # noqa: D102
         return None
-
-
-def git_revision() -> str:
-    """The sandshape checkout's commit (with ``-dirty`` for local changes), or "unknown"."""
-    root = Path(__file__).resolve().parents[2]
-    try:
-        rev = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return rev + ("-dirty" if dirty else "")
 
 
 def peak_rss_gb() -> float:
