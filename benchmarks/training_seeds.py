@@ -1,0 +1,124 @@
+"""Training seeds of one recipe against the strongest B-CPP, and a leave-one-family-out run.
+
+Every run's policy and B-CPP play the same paired test episodes (``--seeds`` evaluation seeds
+of ``--episodes`` each); :func:`sandshape.evaluate.training_seeds.seed_study` gives each run's
+figures, the across-run mean and spread, the IQM and ratio with intervals over seeds and
+episodes, and the median run (the one to ship). ``--held-out RUN:FAMILY`` adds the
+generalisation row: a run trained without FAMILY, on that family's test episodes, against the
+run of the same seed trained with it (``--paired-with``) and against B-CPP.
+
+    python benchmarks/training_seeds.py --runs runs/ego_s0 runs/ego_s1 runs/ego_s2 \
+        --held-out runs/ego_nofresco:fresco --paired-with runs/ego_s0 \
+        --out benchmarks/results/training_seeds.json
+
+Smoke path (a minute): ``--episodes 4 --seeds 0`` on the shipped policies.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sandshape.evaluate.chunks import EvalConfig
+from sandshape.evaluate.harness import evaluate, family_of_episodes
+from sandshape.evaluate.seeds import parse_seeds
+from sandshape.evaluate.stats import wilcoxon_p
+from sandshape.evaluate.training_seeds import seed_study
+from sandshape.goals import default_goal_set_path, load_goal_set
+from sandshape.policy.file import read_header
+from sandshape.provenance import provenance
+
+BASELINE = "bcpp"  # tool_depth=lowest, the strongest B-CPP (chosen on validation episodes)
+
+
+def policy_of(run: str) -> str:
+    """A run folder's best policy file, or the file itself."""
+    path = Path(run)
+    return str(path / "best.safetensors") if path.is_dir() else str(path)
+
+
+def held_out_row(evaluations, held: str, family: str, paired: str) -> dict:
+    """The held-out run against the paired run and B-CPP on ``family``'s episodes."""
+    mine = np.concatenate([family_of_episodes(e) == family for e in evaluations])
+
+    def scores(method: str) -> np.ndarray:
+        return np.concatenate([e.results[method].values["height_diff_mm"] for e in evaluations])[
+            mine
+        ]
+
+    base, lofo, full = scores(BASELINE), scores(held), scores(paired)
+    return {
+        "family": family,
+        "episodes": int(mine.sum()),
+        "held_out_run": held,
+        "paired_run": paired,
+        "bcpp_mm": float(base.mean()),
+        "held_out_mm": float(lofo.mean()),
+        "paired_mm": float(full.mean()),
+        "held_out_vs_bcpp": float(lofo.mean() / base.mean()),
+        "paired_vs_bcpp": float(full.mean() / base.mean()),
+        "p_held_out_vs_bcpp": wilcoxon_p(lofo, base),
+        "p_held_out_vs_paired": wilcoxon_p(lofo, full),
+    }
+
+
+def run_header(policy: str) -> dict:
+    """What each run's policy file says of its training (rounds, wall time, seed, commit)."""
+    prov = read_header(policy).get("provenance", {})
+    keys = ("seed", "rounds", "wall_time_s", "git_revision", "command", "labels")
+    keys += ("gradient_updates",)
+    return {k: prov[k] for k in keys if k in prov}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--runs", nargs="+", required=True, help="run folders or policy files")
+    parser.add_argument("--held-out", default=None, help="RUN:FAMILY, a leave-one-family-out run")
+    parser.add_argument("--paired-with", default=None, help="the run of the held-out run's seed")
+    parser.add_argument("--seeds", default="0,1,2")
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+    runs = [f"rl:{policy_of(r)}" for r in args.runs]
+    methods = [BASELINE, *runs]
+    held = family = None
+    if args.held_out:
+        run, family = args.held_out.rsplit(":", 1)
+        held = f"rl:{policy_of(run)}"
+        methods.append(held)
+    goals = load_goal_set(default_goal_set_path("test"))
+    started = time.perf_counter()
+    evaluations = [
+        evaluate(
+            methods,
+            goals,
+            EvalConfig(episodes=args.episodes, seed=seed, workers=args.workers),
+            progress=True,
+        )
+        for seed in parse_seeds(args.seeds)
+    ]
+    study = seed_study(evaluations, BASELINE, runs)
+    result = {
+        "provenance": provenance(),
+        "evaluation_seeds": parse_seeds(args.seeds),
+        "episodes_per_seed": args.episodes,
+        "study": study,
+        "run_headers": {r: run_header(r[3:]) for r in runs},
+        "wall_time_s": time.perf_counter() - started,
+    }
+    if held is not None:
+        paired = f"rl:{policy_of(args.paired_with or args.runs[0])}"
+        result["held_out"] = held_out_row(evaluations, held, family, paired)
+        result["run_headers"][held] = run_header(held[3:])
+    print(json.dumps({k: result[k] for k in ("study", "held_out") if k in result}, indent=1))
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
