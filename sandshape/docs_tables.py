@@ -13,7 +13,9 @@ without regenerating, fails it.
 The tables: ``main`` (the paper's metrics and the failures), ``arm`` (what a real arm pays) and
 ``intervals`` (IQM and probability of improvement), each from the main evaluation's result
 file ``benchmarks/results/evaluation_test.json`` (the ``--json`` of ``sandshape evaluate
---method bcpp,rand,mpc,rl --seeds 0,1,2 --workers 2 --details``); and ``cli_grammar``,
+--method bcpp,rand,mpc,rl --seeds 0,1,2 --workers 2 --details``); ``training_seeds`` (the
+shipped recipe's training seeds, from ``benchmarks/results/training_seeds.json``, written by
+``benchmarks/training_seeds.py``); and ``cli_grammar``,
 command x kind of output, read from the command line itself.
 """
 
@@ -137,6 +139,54 @@ def intervals_table(root: Path = ROOT) -> str:
     return "\n".join(lines)
 
 
+#: The training-seed study's result file: ``python benchmarks/training_seeds.py ... --out``.
+SEED_RESULTS = Path("benchmarks/results/training_seeds.json")
+
+
+def _run_name(method: str, header: dict) -> str:
+    path = method.split(":", 1)[-1]
+    seed = header.get("seed", "?")
+    rounds = header.get("rounds", "?")
+    minutes = header.get("wall_time_s", float("nan")) / 60
+    return f"seed {seed} (`{path}`; {rounds} rounds, {minutes:.0f} min)"
+
+
+def training_seeds_table(root: Path = ROOT) -> str:
+    """Each training seed of the shipped recipe against the strongest B-CPP, the across-seed
+    figures with their intervals, and the leave-one-family-out row, from
+    :data:`SEED_RESULTS`."""
+    data = json.loads((root / SEED_RESULTS).read_text())
+    study, headers = data["study"], data["run_headers"]
+    base = study["baseline"]
+    heads = ["Height Diff [mm]", "IQM [mm]", "× B-CPP", "Wilcoxon p vs B-CPP"]
+    lines = ["| Run | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads)]
+    lines.append(f"| B-CPP | {base['mean']:.2f} | {_interval(base['iqm'])} | 1 | – |")
+    for k, run in enumerate(study["runs"]):
+        ships = " **(ships: the median)**" if k == study["median_run"] else ""
+        lines.append(
+            f"| {_cell(_run_name(run['method'], headers.get(run['method'], {})))}{ships} "
+            f"| {run['mean']:.2f} | {_interval(run['iqm'])} | {run['ratio']:.2f} "
+            f"| {run['p_wilcoxon']:.1g} |"
+        )
+    across = study["across_runs"]
+    lines.append(
+        f"| across the {len(study['runs'])} seeds | {across['mean']:.2f} ± {across['std']:.2f} "
+        f"[{across['min']:.2f}–{across['max']:.2f}] | {_interval(across['iqm'])} "
+        f"| {_interval(across['ratio_iqm'])} (IQM), {_interval(across['ratio_mean'])} (mean) "
+        "| – |"
+    )
+    held = data.get("held_out")
+    if held:
+        lines.append(
+            f"| trained without {held['family']}, on the {held['episodes']} {held['family']} "
+            f"episodes | {held['held_out_mm']:.2f} (with it: {held['paired_mm']:.2f}; B-CPP "
+            f"{held['bcpp_mm']:.2f}) | – | {held['held_out_vs_bcpp']:.2f} (with it: "
+            f"{held['paired_vs_bcpp']:.2f}) | {held['p_held_out_vs_bcpp']:.1g} (vs with it: "
+            f"{held['p_held_out_vs_paired']:.1g}) |"
+        )
+    return "\n".join(lines)
+
+
 def _command_rows(root_command: Any) -> list[tuple[str, Any]]:
     """``(path, click command)`` of every leaf command below ``root_command``."""
     rows: list[tuple[str, Any]] = []
@@ -177,6 +227,7 @@ TABLES: dict[str, Callable[[Path], str]] = {
     "main": main_table,
     "arm": arm_table,
     "intervals": intervals_table,
+    "training_seeds": training_seeds_table,
     "cli_grammar": cli_grammar_table,
 }
 
