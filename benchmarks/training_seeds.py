@@ -74,6 +74,35 @@ def run_header(policy: str) -> dict:
     return {k: prov[k] for k in keys if k in prov}
 
 
+def plot_curves(policies: dict[str, str], path: Path) -> None:
+    """Validation Height Diff per round of every run, B-CPP's and MPC's as lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    refs: dict[str, list[float]] = {"B-CPP": [], "MPC": []}
+    for name, policy in policies.items():
+        prov = read_header(policy).get("provenance", {})
+        history = prov.get("history", [])
+        ax.plot(
+            [h["round"] for h in history], [h["height_diff_mm"] for h in history], "o-", label=name
+        )
+        for ref, key in (("B-CPP", "validation_bcpp"), ("MPC", "validation_mpc")):
+            if key in prov:
+                refs[ref].append(prov[key]["height_diff_mm"])
+    for (ref, values), style in zip(refs.items(), ("k--", "k:"), strict=True):
+        if values:
+            ax.axhline(float(np.mean(values)), color="k", ls=style[1:], label=f"{ref} (mean)")
+    ax.set_xlabel("DAgger round")
+    ax.set_ylabel("validation Height Diff [mm]")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", nargs="+", required=True, help="run folders or policy files")
@@ -83,6 +112,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--plot", type=Path, default=None, help="PNG of the validation curves")
     args = parser.parse_args()
     runs = [f"rl:{policy_of(r)}" for r in args.runs]
     methods = [BASELINE, *runs]
@@ -118,6 +148,11 @@ def main() -> None:
     print(json.dumps({k: result[k] for k in ("study", "held_out") if k in result}, indent=1))
     if args.out:
         args.out.write_text(json.dumps(result, indent=1) + "\n")
+    if args.plot:
+        names = {f"seed {result['run_headers'][r].get('seed', '?')}": r[3:] for r in runs}
+        if held is not None:
+            names[f"without {family}"] = held[3:]
+        plot_curves(names, args.plot)
 
 
 if __name__ == "__main__":
