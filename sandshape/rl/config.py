@@ -418,40 +418,27 @@ PRESETS: dict[str, dict[str, Any]] = {
         critic_warmup=1000,
         eval_every=16_000,
     ),
-    # Residual RL on B-CPP (`--recipe residual`): TQC and the DELTA reward, as the paper's
-    # DELTA runs, learning a correction of B-CPP's action (at most half a full step per axis)
-    # from a zero start, so step 0 is B-CPP. The demonstrations are B-CPP's own episodes (zero
-    # corrections) for the critic to warm up on with the actor frozen (no cloning: the actor
-    # already is B-CPP), and one cloning step towards the zero correction per VecEnv step keeps
-    # the actor near B-CPP until the critic has learnt where to leave it (TD3+BC's role).
-    "residual": dict(
-        algo="tqc",
-        reward="delta",
-        movement=True,
-        encoder="compact",
-        envs=32,
-        buffer_size=200_000,
-        batch_size=256,
-        learning_rate=1e-4,
-        net_arch=(256, 256),
-        learning_starts=0,
-        train_freq=1,
-        gradient_steps=2,
-        reward_scale=0.01,
-        ent_coef="auto_0.01",
-        action_noise=0.1,
-        torch_threads=1,
-        demos=1024,
-        bc_steps=0,
-        demo_noise=0.2,
-        bc_regularise=4,
-        critic_warmup=1000,
-        eval_every=4_096,
-        residual_base="bcpp:tool_depth=lowest",
-        residual_scale=0.5,
-    ),
 }
-"""``--preset`` name -> option overrides of :class:`TrainConfig`."""
+# Residual RL on B-CPP (`--recipe residual`): the CPU preset's learner with TQC and the DELTA
+# reward, as in the paper's DELTA runs, learning a correction of B-CPP's action (at most half a
+# full step per axis) from a zero start, so that step 0 is B-CPP. The demonstrations are B-CPP's
+# own episodes in the residual MDP (half with noisy corrections, all labelled zero) for the
+# critic to warm up on with the actor frozen; no cloning (the actor already is B-CPP); four
+# cloning steps towards the zero correction per VecEnv step keep the actor near B-CPP while the
+# critic learns where to leave it (TD3+BC's role).
+PRESETS["residual"] = dict(
+    PRESETS["fast"],
+    algo="tqc",
+    reward="delta",
+    movement=True,
+    buffer_size=200_000,
+    demos=1024,
+    demo_noise=0.2,
+    bc_steps=0,
+    eval_every=4_096,
+    residual_base="bcpp:tool_depth=lowest",
+    residual_scale=0.5,
+)
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "DELTA": dict(algo="tqc", reward="delta", movement=True),
