@@ -6,9 +6,12 @@ serve ``sandshape evaluate --backend ray`` and ``sandshape reproduce`` (Ray Tune
 
 A local instance listens on 127.0.0.1 only. A cluster named by an address must answer a TCP
 connection within :data:`CONNECT_TIMEOUT_S` (Ray itself retries for minutes, printing a warning
-every few seconds). Ctrl-C and SIGTERM are held back while Ray starts and acted on as soon as it
-has (Ray replaces the SIGTERM handler with one that exits with code 15 mid-start, leaving its
-agents running); the instance is then stopped and every process it started is gone.
+every few seconds). A cluster on this machine whose nodes run on the loopback address
+(``ray start --node-ip-address=127.0.0.1``, listening on loopback only) is joined as a loopback
+node (see :func:`_loopback_node`). Ctrl-C and SIGTERM are held back while Ray starts and acted
+on as soon as it has (Ray replaces the SIGTERM handler with one that exits with code 15
+mid-start, leaving its agents running); the instance is then stopped and every process it
+started is gone.
 
 :func:`run_on_ray` runs the episode chunks of an evaluation as Ray tasks: each runs
 :func:`~sandshape.evaluate.chunks.run_episodes` on one method and one chunk of episode indices,
@@ -20,6 +23,7 @@ go to the object store once; a task's arguments are a method spec and its indice
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import os
 import signal
 import socket
@@ -80,6 +84,67 @@ def check_reachable(address: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
             f"cannot reach the Ray cluster at {address}: {reason} (waited at most "
             f"{timeout_s:g} s); is it running, and is the address the head node's?"
         ) from None
+
+
+def _split_address(address: str) -> tuple[str, int]:
+    """``(host, port)`` of ``HOST:PORT`` or ``ray://HOST:PORT`` (checked by the caller)."""
+    host, _, port = address.strip().split("://", 1)[-1].rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def _is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) is this machine's loopback address."""
+    try:
+        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+    except (OSError, ValueError):
+        return False
+
+
+def _answers(host: str, port: int, timeout_s: float = 2.0) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def loopback_cluster(ray: ModuleType, address: str) -> bool:
+    """Whether ``address`` names a cluster on this machine that listens on loopback only.
+
+    Ray replaces a loopback host in an address by this machine's network address (so that a
+    cluster started as ``ray start --head`` answers other machines too); a cluster whose nodes
+    run on 127.0.0.1 does not answer there, only on loopback.
+    """
+    if "://" in address or address.strip().lower() == "auto":
+        return False  # Ray Client, or Ray's own lookup of a running cluster
+    host, port = _split_address(address)
+    if not _is_loopback(host):
+        return False
+    own = ray.util.get_node_ip_address()  # what Ray would connect to instead
+    return not _is_loopback(own) and not _answers(own, port)
+
+
+@contextlib.contextmanager
+def _loopback_node(ray: ModuleType, on: bool) -> Iterator[None]:
+    """While ``ray.init`` runs, make this process a node on the loopback address.
+
+    Ray on Linux resolves a loopback address (of a cluster to join, or the ``_node_ip_address``
+    of a new instance) to this machine's network address: a new instance then listens on every
+    interface, and a cluster on loopback cannot be joined (``ray.init`` waits for minutes). Its
+    switch for machines whose nodes run on loopback (its default on macOS and Windows) is
+    ``ray_constants.ENABLE_RAY_CLUSTER``, read at every address lookup; it is off here only
+    while ``ray.init`` runs, after which this process's node (127.0.0.1) answers the lookups.
+    """
+    constants = getattr(getattr(ray, "_private", None), "ray_constants", None)
+    if not on or constants is None or not hasattr(constants, "ENABLE_RAY_CLUSTER"):
+        yield
+        return
+    before = constants.ENABLE_RAY_CLUSTER
+    constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        constants.ENABLE_RAY_CLUSTER = before
 
 
 def _process_table() -> dict[int, tuple[int, str]]:
@@ -174,9 +239,11 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     options = dict(include_dashboard=False, log_to_driver=False, logging_level="ERROR")
     if address:
         check_reachable(address)
+        loopback = loopback_cluster(ray, address)
     else:  # "local": a new instance, never one that another command started on this machine
         options.update(address="local", num_cpus=num_cpus, _node_ip_address="127.0.0.1")
-    with _signals_held() as received:
+        loopback = True
+    with _signals_held() as received, _loopback_node(ray, loopback):
         try:
             ray.init(**({"address": address} if address else {}), **options)
         except SystemExit as done:  # Ray's own SIGTERM handler, while it started

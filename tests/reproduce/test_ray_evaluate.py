@@ -28,3 +28,35 @@ def test_unknown_backend_is_a_config_error():
 
     with pytest.raises(ConfigError, match="unknown backend 'spark'"):
         EvalConfig(backend="spark")
+
+
+def test_a_cluster_answering_on_loopback_only_is_joined_as_a_loopback_node():
+    """Ray turns 127.0.0.1 into this machine's network address; a cluster listening on
+    loopback only (its nodes on 127.0.0.1) is joined as a loopback node instead."""
+    import ipaddress
+    import socket
+
+    ray = pytest.importorskip("ray")
+    from sandshape.evaluate.ray_backend import _loopback_node, loopback_cluster
+
+    own = ray.util.get_node_ip_address()  # where Ray would connect instead
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        wanted = not ipaddress.ip_address(own).is_loopback  # else Ray keeps 127.0.0.1 anyway
+        assert loopback_cluster(ray, f"127.0.0.1:{port}") is wanted
+        assert loopback_cluster(ray, f"localhost:{port}") is wanted
+    with socket.socket() as server:  # a cluster listening on every interface: Ray's own way
+        server.bind(("0.0.0.0", 0))
+        server.listen()
+        assert not loopback_cluster(ray, f"127.0.0.1:{server.getsockname()[1]}")
+    # another machine, Ray Client and Ray's own lookup are left to Ray (no connection made)
+    for address in ("192.0.2.77:6379", "ray://127.0.0.1:10001", "auto"):
+        assert not loopback_cluster(ray, address)
+    constants = ray._private.ray_constants
+    before = constants.ENABLE_RAY_CLUSTER
+    with _loopback_node(ray, True):
+        if not ray.is_initialized():  # afterwards the node's own address answers
+            assert ray.util.get_node_ip_address() == "127.0.0.1"
+    assert before is constants.ENABLE_RAY_CLUSTER
