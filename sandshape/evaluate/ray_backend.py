@@ -35,7 +35,14 @@ import numpy as np
 
 from sandshape.env.config import EnvConfig
 from sandshape.episodes.methods import MethodSpec
-from sandshape.errors import ClusterError, ConfigError, DependencyError, Terminated, install_hint
+from sandshape.errors import (
+    ClusterError,
+    ConfigError,
+    DependencyError,
+    SandshapeError,
+    Terminated,
+    install_hint,
+)
 from sandshape.evaluate.chunks import run_episodes
 from sandshape.goals import GoalSet
 
@@ -251,8 +258,14 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
             if done.code == signal.SIGTERM:
                 raise Terminated from None
             raise
-        except BaseException:
+        except BaseException as err:
             _stop(ray, [], local=not address)
+            _raise_received(received)  # a Ctrl-C or SIGTERM while it failed: that, first
+            if isinstance(err, Exception) and not isinstance(err, SandshapeError):
+                # e.g. "The current node timed out during startup" on a loaded machine
+                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+                reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
+                raise ClusterError(f"could not start or join {where}: {reason}") from None
             raise
     started = _own_descendants() if not address else []
     terminated: list[int] = []

@@ -60,3 +60,24 @@ def test_a_cluster_answering_on_loopback_only_is_joined_as_a_loopback_node():
         if not ray.is_initialized():  # afterwards the node's own address answers
             assert ray.util.get_node_ip_address() == "127.0.0.1"
     assert before is constants.ENABLE_RAY_CLUSTER
+
+
+def test_ray_failing_to_start_is_one_error_line(monkeypatch):
+    """Ray's own start-up errors (its raylet timing out on a loaded machine) were a traceback."""
+    ray = pytest.importorskip("ray")
+    from sandshape.errors import ClusterError
+    from sandshape.evaluate.ray_backend import ray_session
+
+    if ray.is_initialized():
+        pytest.skip("a Ray instance of this process is running")
+
+    def timed_out(**options):
+        raise Exception(
+            "The current node timed out during startup. This could happen because some of "
+            "the raylet failed to startup or the GCS has become overloaded."
+        )
+
+    monkeypatch.setattr(ray, "init", timed_out)
+    wanted = "^could not start or join a local Ray instance: The current node timed out during"
+    with pytest.raises(ClusterError, match=wanted), ray_session(num_cpus=1):
+        pass
