@@ -3,7 +3,8 @@
 Every run's policy and B-CPP play the same paired test episodes (``--seeds`` evaluation seeds
 of ``--episodes`` each); :func:`sandshape.evaluate.training_seeds.seed_study` gives each run's
 figures, the across-run mean and spread, the IQM and ratio with intervals over seeds and
-episodes, and the median run (the one to ship). ``--held-out RUN:FAMILY`` adds the
+episodes, and the median run on these episodes; ``--ships RUN:WHY`` names the run that ships,
+chosen on validation episodes (the median there), and why. ``--held-out RUN:FAMILY`` adds the
 generalisation row: a run trained without FAMILY, on that family's test episodes, against the
 run of the same seed trained with it (``--paired-with``) and against B-CPP.
 
@@ -113,6 +114,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the validation curves")
+    parser.add_argument(
+        "--ships", default=None, help="the run that ships, chosen on validation, and why"
+    )
     args = parser.parse_args()
     runs = [f"rl:{policy_of(r)}" for r in args.runs]
     methods = [BASELINE, *runs]
@@ -141,6 +145,9 @@ def main() -> None:
         "run_headers": {r: run_header(r[3:]) for r in runs},
         "wall_time_s": time.perf_counter() - started,
     }
+    if args.ships:
+        run, why = args.ships.split(":", 1)
+        result["ships"] = {"run": args.runs.index(run), "why": why}
     if held is not None:
         paired = f"rl:{policy_of(args.paired_with or args.runs[0])}"
         result["held_out"] = held_out_row(evaluations, held, family, paired)

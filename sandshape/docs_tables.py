@@ -162,7 +162,7 @@ def training_seeds_table(root: Path = ROOT) -> str:
     lines = ["| Run | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads)]
     lines.append(f"| B-CPP | {base['mean']:.2f} | {_interval(base['iqm'])} | 1 | – |")
     for k, run in enumerate(study["runs"]):
-        ships = " **(ships: the median)**" if k == study["median_run"] else ""
+        ships = " **(ships)**" if k == data.get("ships", {}).get("run") else ""
         lines.append(
             f"| {_cell(_run_name(run['method'], headers.get(run['method'], {})))}{ships} "
             f"| {run['mean']:.2f} | {_interval(run['iqm'])} | {run['ratio']:.2f} "
@@ -184,6 +184,8 @@ def training_seeds_table(root: Path = ROOT) -> str:
             f"{held['paired_vs_bcpp']:.2f}) | {held['p_held_out_vs_bcpp']:.1g} (vs with it: "
             f"{held['p_held_out_vs_paired']:.1g}) |"
         )
+    if "ships" in data:
+        lines.append(f"\n**Ships:** {data['ships']['why']}")
     return "\n".join(lines)
 
 
