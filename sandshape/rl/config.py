@@ -419,6 +419,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         eval_every=16_000,
     ),
 }
+"""``--preset`` name -> option overrides of :class:`TrainConfig`."""
+
 # Residual RL on B-CPP (`--recipe residual`): the CPU preset's learner with TQC and the DELTA
 # reward, as in the paper's DELTA runs, learning a correction of B-CPP's action (at most half a
 # full step per axis) from a zero start, so that step 0 is B-CPP. The demonstrations are B-CPP's
