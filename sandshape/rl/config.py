@@ -213,6 +213,12 @@ class TrainConfig:
     critic_warmup : int
         Gradient steps on the demonstrations with the actor frozen before RL starts, so the
         critic knows the cloned policy's values before it steers the actor.
+
+        The warm start (``demos``, ``bc_steps``, ``critic_warmup``) of a run built by
+        :func:`variant_config` is scaled to its budget (:func:`scale_warm_start`): at most as
+        many demonstration transitions as the run collects itself (``steps``), and at most
+        as many cloning steps, and as many critic warm-up steps, as the run makes RL
+        updates. A long run keeps its settings exactly.
     eval_every : int
         Transitions between validations.
     eval_episodes : int
@@ -424,10 +430,46 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """The paper's variants (its Table I and ablations) as option overrides on a preset."""
 
 
+def rl_updates(config: TrainConfig) -> int:
+    """Gradient steps the RL phase of ``config`` makes: ``gradient_steps`` every ``train_freq``
+    VecEnv steps of ``envs`` boxes, once ``learning_starts`` of its ``steps`` are collected."""
+    vec_steps = math.ceil(max(config.steps - config.learning_starts, 0) / config.envs)
+    return math.ceil(vec_steps / config.train_freq) * config.gradient_steps
+
+
+def scale_warm_start(config: TrainConfig) -> TrainConfig:
+    """``config`` with its warm start no larger than its budget.
+
+    A short run (``sandshape train --steps 300``, a step budget of ``sandshape reproduce``)
+    would otherwise spend nearly all its time warming up: the fast preset's 4,000
+    demonstration episodes, 8,000 cloning steps and 1,000 critic steps are sized for its
+    200,000 steps. The rule:
+
+    - demonstrations: at most ``ceil(steps / max_steps)`` episodes, so no more demonstration
+      transitions than the run collects itself (one at least, when there are any; collecting
+      them rounds up to whole rows of ``envs`` episodes);
+    - cloning steps and critic warm-up steps: each at most :func:`rl_updates`, the gradient
+      steps of the run's own RL phase.
+
+    A run whose budget covers its warm start keeps it exactly (every shipped recipe at its
+    own length); explicit options are capped alike: a longer warm start needs more steps.
+    """
+    episode = config.env_config().max_steps
+    updates = rl_updates(config)
+    demos = min(config.demos, max(1, math.ceil(config.steps / episode)))
+    return replace(
+        config,
+        demos=demos,
+        bc_steps=min(config.bc_steps, updates),
+        critic_warmup=min(config.critic_warmup, updates),
+    )
+
+
 def variant_config(
     preset: str = "fast", variant: str | None = None, **overrides: Any
 ) -> TrainConfig:
-    """A preset, then a named variant, then explicit overrides (None values are skipped)."""
+    """A preset, then a named variant, then explicit overrides (None values are skipped); the
+    warm start scaled to the run's budget (:func:`scale_warm_start`)."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset {preset!r}; choose from " + ", ".join(PRESETS))
     options: dict[str, Any] = dict(PRESETS[preset])
@@ -441,4 +483,4 @@ def variant_config(
         if key in ("ABL-CNN", "ABL-IMG") and encoder == "compact":
             options["encoder"] = "compact-" + VARIANTS[key]["encoder"]
     options.update({k: v for k, v in overrides.items() if v is not None})
-    return replace(TrainConfig(), **options)
+    return scale_warm_start(replace(TrainConfig(), **options))

@@ -613,6 +613,10 @@ class Trainer(RunFolder):
         finally:
             if main:
                 signal.signal(signal.SIGTERM, previous)
+            if hasattr(self, "model"):
+                # SB3 closes its logger's files (progress.csv, the TensorBoard events) only
+                # when asked: left open they are flushed and closed by the garbage collector
+                self.model.logger.close()
         best = self.out / BEST_POLICY
         return TrainResult(
             self.out,

@@ -20,7 +20,7 @@ def tiny_config(**overrides) -> TrainConfig:
         net_arch=(32, 32),
         learning_starts=0,
         gradient_steps=1,
-        demos=8,
+        demos=4,  # as many demonstration transitions as the run's own 160
         bc_steps=20,
         bc_batch_size=64,
         critic_warmup=5,

@@ -58,7 +58,7 @@ def test_short_run_goes_through_warm_start_validation_and_checkpoints(finished_r
     header = load_policy(out / "policy.safetensors").header
     prov = header["provenance"]
     assert prov["steps"] == 160 and prov["seed"] == 0 and prov["wall_time_s"] > 0
-    assert prov["demonstrations"]["episodes"] == 8
+    assert prov["demonstrations"]["episodes"] == 4
     assert set(prov["validation"]) >= {"height_diff_mm", "changed_pct", "execution_steps"}
     assert prov["git_revision"]
 
@@ -118,6 +118,56 @@ def test_a_run_interrupted_in_its_warm_start_is_not_resumed_as_if_warm(
     monkeypatch.undo()
     with pytest.raises(ConfigError, match="interrupted during its warm start"):
         Trainer.resume(tmp_path, goals=small_goals_module, progress=False).run()
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("error::ResourceWarning")
+@pytest.mark.filterwarnings("error::pytest.PytestUnraisableExceptionWarning")
+def test_a_finished_run_leaves_no_file_open(small_goals_module, tmp_path):
+    """SB3's logger holds progress.csv and the TensorBoard events open until it is closed:
+    the run closes it (it ended as ``warning: unclosed file <... progress.csv ...>``)."""
+    import gc
+
+    config = tiny_config(steps=8, demos=0, bc_steps=0, critic_warmup=0, eval_every=8)
+    trainer = Trainer(config, tmp_path, goals=small_goals_module, progress=False)
+    trainer.run()
+    assert (tmp_path / "tensorboard" / "progress.csv").stat().st_size > 0
+    files = [f.file for f in trainer.model.logger.output_formats if hasattr(f, "file")]
+    assert files and all(f.closed for f in files)  # progress.csv
+    del trainer
+    gc.collect()  # an open file would warn here, a ResourceWarning raised as an error
+
+
+def test_a_short_run_scales_its_warm_start_to_its_budget():
+    from sandshape.reproduce.study import BUDGETS, parse_budget
+    from sandshape.rl.config import scale_warm_start
+
+    fast = PRESETS["fast"]
+    default = variant_config("fast")  # 200,000 steps: the preset's warm start exactly
+    assert (default.demos, default.bc_steps, default.critic_warmup) == (
+        fast["demos"], fast["bc_steps"], fast["critic_warmup"],
+    )  # fmt: skip
+    # sandshape train --steps 300 --envs 4: 300 transitions, 75 VecEnv steps x 2 updates
+    short = variant_config("fast", steps=300, envs=4)
+    assert (short.demos, short.bc_steps, short.critic_warmup) == (8, 150, 150)
+    assert scale_warm_start(short) == short
+    assert variant_config("fast", steps=300, envs=4, demos=4000, bc_steps=9000) == short
+    assert variant_config("fast", steps=1, envs=4).demos == 1  # never none of a warm start
+    assert variant_config("fast", steps=300, demos=0).demos == 0
+    # the shipped policies' command (3 M steps, 12,000 cloning steps) keeps its settings
+    shipped = variant_config("fast", steps=3_000_000, bc_steps=12_000)
+    assert (shipped.demos, shipped.bc_steps, shipped.critic_warmup) == (4000, 12_000, 1000)
+    # sandshape reproduce: the quick budget keeps its warm start, --budget 128 scales it
+    from sandshape.reproduce.study import Trial, plan_trials, select_variants, trial_config
+
+    trial: Trial = plan_trials(select_variants("SAC"), (0,))[0]
+    quick = dict(BUDGETS["quick"].overrides)
+    kept = trial_config(trial, BUDGETS["quick"])
+    assert (kept.demos, kept.bc_steps, kept.critic_warmup) == (
+        quick["demos"], quick["bc_steps"], quick["critic_warmup"],
+    )  # fmt: skip
+    tiny = trial_config(trial, parse_budget("128"))  # 16 boxes: 8 VecEnv steps x 2 updates
+    assert (tiny.demos, tiny.bc_steps, tiny.critic_warmup) == (4, 16, 16)
 
 
 def test_presets_and_variants_are_complete_configs():
