@@ -77,7 +77,7 @@ def test_resume_continues_the_step_count(finished_run, small_goals_module, tmp_p
     assert steps == [0, 80, 160, 240]
     assert result.updates == first.updates + 80 // 4
     assert result.wall_time_s > first.wall_time_s
-    assert trainer.model.replay_buffer.demo_rows == 2 * 40  # 8 episodes of 4 envs, 40 steps
+    assert trainer.model.replay_buffer.demo_rows == 40  # one row of 4 episodes, 40 steps each
 
 
 @pytest.mark.slow
