@@ -143,12 +143,11 @@ def intervals_table(root: Path = ROOT) -> str:
 SEED_RESULTS = Path("benchmarks/results/training_seeds.json")
 
 
-def _run_name(method: str, header: dict) -> str:
-    path = method.split(":", 1)[-1]
+def _run_name(header: dict) -> str:
     seed = header.get("seed", "?")
     rounds = header.get("rounds", "?")
     minutes = header.get("wall_time_s", float("nan")) / 60
-    return f"seed {seed} (`{path}`; {rounds} rounds, {minutes:.0f} min)"
+    return f"seed {seed} ({rounds} rounds, {minutes:.0f} min)"
 
 
 def training_seeds_table(root: Path = ROOT) -> str:
@@ -164,7 +163,7 @@ def training_seeds_table(root: Path = ROOT) -> str:
     for k, run in enumerate(study["runs"]):
         ships = " **(ships)**" if k == data.get("ships", {}).get("run") else ""
         lines.append(
-            f"| {_cell(_run_name(run['method'], headers.get(run['method'], {})))}{ships} "
+            f"| {_cell(_run_name(headers.get(run['method'], {})))}{ships} "
             f"| {run['mean']:.2f} | {_interval(run['iqm'])} | {run['ratio']:.2f} "
             f"| {run['p_wilcoxon']:.1g} |"
         )
