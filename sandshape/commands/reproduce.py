@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from sandshape.commands import user_errors
+from sandshape.commands import EXIT_INTERRUPTED, user_errors
 
 
 @user_errors
@@ -55,7 +55,7 @@ def reproduce(
     from sandshape.errors import ConfigError
     from sandshape.evaluate.ray_backend import require_ray
     from sandshape.evaluate.seeds import parse_seeds
-    from sandshape.reproduce.run import StudyConfig, run_study
+    from sandshape.reproduce.run import StudyConfig, StudyInterrupted, run_study
     from sandshape.reproduce.study import parse_budget
 
     # the output folder is checked first: before Ray is even imported (seconds)
@@ -76,4 +76,12 @@ def reproduce(
         test_episodes=episodes,
     )
     config.trials()  # an unknown variant fails here, before Ray starts
-    run_study(config, Console(), progress=progress)
+    try:
+        run_study(config, Console(), progress=progress)
+    except StudyInterrupted as stop:
+        typer.echo(
+            f"interrupted, saved: Ray Tune's experiment {stop.experiment}; run the same command "
+            "again to resume it (finished trials are not run again)",
+            err=True,
+        )
+        raise typer.Exit(code=EXIT_INTERRUPTED) from None

@@ -14,10 +14,14 @@ study with the same budget.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import signal
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -104,6 +108,15 @@ class StudyConfig:
         return plan_trials(select_variants(self.variants), self.seeds)
 
 
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during the trials: Tune has saved the experiment, which the same command
+    resumes (finished trials are not run again)."""
+
+    def __init__(self, experiment: Path) -> None:
+        super().__init__(str(experiment))
+        self.experiment = experiment
+
+
 def experiment_name(config: StudyConfig, trials: list[Trial]) -> str:
     """A stable name of the experiment: the same trials, budget and test episodes, the same
     name (so the same command resumes it)."""
@@ -121,7 +134,13 @@ def _trial_name(trial) -> str:
 
 
 def run_tune(config: StudyConfig, trials: list[Trial], progress: bool) -> Path:
-    """Fit (or resume) the Tune experiment of ``trials``; its folder."""
+    """Fit (or resume) the Tune experiment of ``trials``; its folder.
+
+    Raises
+    ------
+    StudyInterrupted
+        On Ctrl-C, once Tune has saved the experiment.
+    """
     from ray import tune
 
     storage = (config.out / "tune").resolve()
@@ -152,8 +171,44 @@ def run_tune(config: StudyConfig, trials: list[Trial], progress: bool) -> Path:
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=2),
             ),
         )
-    tuner.fit()
+    with _graceful_ctrl_c() as interrupted:
+        tuner.fit()
+    if interrupted:
+        raise StudyInterrupted(experiment)
     return experiment
+
+
+@contextlib.contextmanager
+def _graceful_ctrl_c() -> Iterator[list[int]]:
+    """Ctrl-C during ``Tuner.fit`` as Tune's graceful stop (it saves the experiment and
+    returns), recorded in the yielded list; a second Ctrl-C stops at once.
+
+    Tune's own SIGINT handler stops as gracefully but leaves no trace of the signal (the
+    interrupted trials then look unfinished or failed); its SIGUSR1 handler does the same stop,
+    so Ctrl-C is recorded here and passed on as SIGUSR1 (main thread only, where handlers are).
+    """
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+
+    def on_sigint(signum, frame) -> None:
+        if received:
+            raise KeyboardInterrupt
+        received.append(signum)
+        signal.raise_signal(signal.SIGUSR1)
+
+    before = os.environ.get("TUNE_DISABLE_SIGINT_HANDLER")
+    os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = "1"
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if before is None:
+            os.environ.pop("TUNE_DISABLE_SIGINT_HANDLER", None)
+        else:
+            os.environ["TUNE_DISABLE_SIGINT_HANDLER"] = before
 
 
 def _load_trials(config: StudyConfig, trials: list[Trial]) -> dict[str, dict]:
@@ -186,6 +241,15 @@ def evaluate_baselines(config: StudyConfig) -> dict[str, tb.MethodResult]:
     }
 
 
+def cluster_nodes(ray) -> list[dict[str, Any]]:
+    """The live nodes of the cluster: id, IP address and CPUs of each."""
+    return [
+        {"id": n["NodeID"], "ip": n["NodeManagerAddress"], "cpus": n["Resources"].get("CPU", 0)}
+        for n in ray.nodes()
+        if n.get("Alive")
+    ]
+
+
 def run_study(config: StudyConfig, console=None, progress: bool = False) -> dict[str, Any]:
     """Train, evaluate and report a study; returns what ``study.json`` holds."""
     from rich.console import Console
@@ -196,6 +260,7 @@ def run_study(config: StudyConfig, console=None, progress: bool = False) -> dict
     started = time.perf_counter()
     with ray_session(config.address, config.cpus) as ray:
         cpus = ray.cluster_resources().get("CPU", 0)
+        nodes = cluster_nodes(ray)
         if config.cpus_per_trial > cpus:  # a cluster joined by address: known only now
             raise ClusterError(
                 f"cpus per trial ({config.cpus_per_trial:g}) exceed the cluster's {cpus:g} "
@@ -211,7 +276,7 @@ def run_study(config: StudyConfig, console=None, progress: bool = False) -> dict
             )
         baselines = evaluate_baselines(config)
     wall = time.perf_counter() - started
-    study = assemble(config, trials, done, baselines, experiment, wall, cpus)
+    study = assemble(config, trials, done, baselines, experiment, wall, cpus, nodes)
     write_outputs(config.out, study, console)
     return study
 
@@ -224,8 +289,8 @@ def _first_seed(trials: list[Trial], done: dict[str, dict]) -> dict[str, dict]:
     return chosen
 
 
-def assemble(config, trials, done, baselines, experiment, wall, cpus) -> dict[str, Any]:
-    """Everything a study found, JSON-ready: tables, curves, trials, timings."""
+def assemble(config, trials, done, baselines, experiment, wall, cpus, nodes=()) -> dict[str, Any]:
+    """Everything a study found, JSON-ready: tables, curves, trials, timings, the nodes."""
     from sandshape.env.sand_env import load_default_goals
     from sandshape.evaluate import EvalConfig
 
@@ -259,6 +324,7 @@ def assemble(config, trials, done, baselines, experiment, wall, cpus) -> dict[st
         "eval_seed": config.eval_seed,
         "experiment": str(experiment),
         "cpus": cpus,
+        "nodes": list(nodes),
         "wall_time_s": round(wall, 1),
         "trials_per_hour": round(len(trials) / (wall / 3600), 2) if wall > 0 else None,
         "trial_training_hours": round(trial_hours, 3),
@@ -272,6 +338,7 @@ def assemble(config, trials, done, baselines, experiment, wall, cpus) -> dict[st
                 "height_source": t.variant.height_source,
                 "seed": t.seed,
                 **{k: done[t.trial_id][k] for k in ("steps", "updates", "wall_time_s")},
+                "node": done[t.trial_id].get("node", {}),
                 "test": {
                     m: float(np.mean(done[t.trial_id]["episodes"][m])) for m in tb.PAPER_METRICS
                 },  # fmt: skip

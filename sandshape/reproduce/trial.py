@@ -7,7 +7,8 @@ episodes and writes their per-episode values to the run folder (:func:`result_fi
 
 Resuming: the run folder (``config.json``, ``checkpoint.pt``, ``replay.npz``) holds the whole
 training state; a trial that Tune restarts continues from it with what is left of its budget,
-and a trial whose test values exist (:func:`result_file`) only reports them again.
+and a trial whose test values exist (:func:`result_file`) only reports them again. The test
+values record the Ray node that evaluated them (:func:`this_node`).
 """
 
 from __future__ import annotations
@@ -108,11 +109,20 @@ def run_trial(params: dict) -> None:
             result = _trainer(params, run_dir).run()
             if result.interrupted:
                 raise KeyboardInterrupt
-        values = evaluate_policy(run_dir, params)
+        values = {**evaluate_policy(run_dir, params), "node": this_node()}
         write_text_atomic(result_path, json.dumps(values) + "\n")
     values = json.loads(result_path.read_text(encoding="utf-8"))
     summary = {f"test_{k}": float(np.mean(values["episodes"][k])) for k in PAPER_METRICS}
-    _report({"done": True, **summary, "steps": values["steps"]})
+    node = values.get("node", {})
+    _report({"done": True, **summary, "steps": values["steps"], "node_id": node.get("id", "")})
+
+
+def this_node() -> dict[str, str]:
+    """The Ray node this process runs on: its id and IP address (which node evaluated a
+    trial's final policy; several nodes of one machine share an address)."""
+    import ray
+
+    return {"id": ray.get_runtime_context().get_node_id(), "ip": ray.util.get_node_ip_address()}
 
 
 def evaluate_policy(run_dir: Path, params: dict) -> dict[str, Any]:
