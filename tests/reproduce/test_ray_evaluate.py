@@ -63,13 +63,11 @@ def test_a_cluster_answering_on_loopback_only_is_joined_as_a_loopback_node():
 
 
 def test_ray_failing_to_start_is_one_error_line(monkeypatch):
-    """Ray's own start-up errors (its raylet timing out on a loaded machine) were a traceback."""
+    """Ray's own start-up errors (its raylet timing out on a loaded machine) were a traceback;
+    what a failed start left is stopped first."""
     ray = pytest.importorskip("ray")
     from sandshape.errors import ClusterError
-    from sandshape.evaluate.ray_backend import ray_session
-
-    if ray.is_initialized():
-        pytest.skip("a Ray instance of this process is running")
+    from sandshape.evaluate import ray_backend
 
     def timed_out(**options):
         raise Exception(
@@ -77,7 +75,13 @@ def test_ray_failing_to_start_is_one_error_line(monkeypatch):
             "the raylet failed to startup or the GCS has become overloaded."
         )
 
+    stopped = []
+    # as if no instance ran in this process (another test's may); the clean-up is recorded,
+    # not done: it would kill every process this one started
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
     monkeypatch.setattr(ray, "init", timed_out)
+    monkeypatch.setattr(ray_backend, "_stop", lambda ray, started, local: stopped.append(local))
     wanted = "^could not start or join a local Ray instance: The current node timed out during"
-    with pytest.raises(ClusterError, match=wanted), ray_session(num_cpus=1):
+    with pytest.raises(ClusterError, match=wanted), ray_backend.ray_session(num_cpus=1):
         pass
+    assert stopped == [True]
