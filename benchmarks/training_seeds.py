@@ -96,6 +96,7 @@ def plot_curves(policies: dict[str, str], path: Path) -> None:
     for (ref, values), style in zip(refs.items(), ("k--", "k:"), strict=True):
         if values:
             ax.axhline(float(np.mean(values)), color="k", ls=style[1:], label=f"{ref} (mean)")
+    ax.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
     ax.set_xlabel("DAgger round")
     ax.set_ylabel("validation Height Diff [mm]")
     ax.legend(fontsize=7)

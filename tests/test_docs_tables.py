@@ -21,13 +21,14 @@ def test_every_quoted_table_matches_its_source():
 
 @pytest.fixture()
 def checkout(tmp_path):
-    """README, docs pages and the main result file, copied."""
+    """README, docs pages and the result files, copied."""
     (tmp_path / "docs").mkdir()
     shutil.copy(ROOT / "README.md", tmp_path)
     for page in (ROOT / "docs").glob("*.md"):
         shutil.copy(page, tmp_path / "docs")
     (tmp_path / docs_tables.MAIN_RESULTS).parent.mkdir(parents=True)
-    shutil.copy(ROOT / docs_tables.MAIN_RESULTS, tmp_path / docs_tables.MAIN_RESULTS)
+    for results in (docs_tables.MAIN_RESULTS, docs_tables.SEED_RESULTS):
+        shutil.copy(ROOT / results, tmp_path / results)
     return tmp_path
 
 
@@ -40,7 +41,7 @@ def test_a_hand_edit_or_a_new_result_is_caught_and_rewritten(checkout):
     results = checkout / docs_tables.MAIN_RESULTS
     results.write_text(results.read_text().replace('"method": "rand"', '"method": "random"'))
     assert set(docs_tables.drifted(checkout)) == {
-        "README.md: main", "docs/evaluation.md: main", "docs/evaluation.md: arm"
+        "README.md: main", "README.md: arm", "docs/evaluation.md: main", "docs/evaluation.md: arm"
     }  # fmt: skip
     assert docs_tables.main(["--check", "--root", str(checkout)]) == 1
     assert docs_tables.main(["--root", str(checkout)]) == 0  # rewrites them
@@ -53,3 +54,13 @@ def test_an_unknown_table_is_refused(checkout):
     page.write_text(page.read_text() + "\n<!-- table:nope -->\n<!-- /table:nope -->\n")
     with pytest.raises(ConfigError, match="unknown table 'nope'"):
         docs_tables.drifted(checkout)
+
+
+def test_the_seed_table_names_the_run_that_ships_and_follows_its_file(checkout):
+    table = docs_tables.training_seeds_table(checkout)
+    assert table.count("**(ships)**") == 1
+    assert "across the 3 seeds" in table and "trained without fresco" in table
+    results = checkout / docs_tables.SEED_RESULTS
+    results.write_text(results.read_text().replace('"run": 0', '"run": 2'))
+    assert "seed 2 (4 rounds, 63 min) **(ships)**" in docs_tables.training_seeds_table(checkout)
+    assert "README.md: training_seeds" in docs_tables.drifted(checkout)
