@@ -97,7 +97,8 @@ def test_a_residual_run_starts_at_bcpp_and_writes_a_residual_policy_file(residua
         assert first[name] == result.reference[name], name
     # the demonstrations are B-CPP's own episodes in the residual MDP: zero corrections
     buffer = trainer.model.replay_buffer
-    assert buffer.demo_rows == 2 * 40  # 8 episodes of 4 envs, 40 steps each
+    # the warm start scaled to the run's 160 steps: 4 episodes (one row of 4 envs), 40 steps
+    assert buffer.demo_rows == 40
     assert not buffer.actions[: buffer.demo_rows].any()
     assert not buffer.labels[: buffer.demo_rows].any()
     assert buffer.rewards[: buffer.demo_rows].any()

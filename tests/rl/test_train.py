@@ -186,7 +186,11 @@ def test_presets_and_variants_are_complete_configs():
     assert variant_config("fast", "TD3").algo == "td3"
     assert variant_config("paper", "ABL-IMG").encoder == "img"
     assert set(VARIANTS) == {"DELTA", "PROG", "NO-M", "ABL-CNN", "ABL-IMG", "SAC", "TD3"}
-    assert set(PRESETS) == {"paper", "fast"}
+    assert set(PRESETS) == {"paper", "fast", "residual"}
+    residual = variant_config("residual")
+    assert (residual.algo, residual.reward, residual.residual_base) == (
+        "tqc", "delta", "bcpp:tool_depth=lowest",
+    )  # fmt: skip
     cfg = variant_config("fast", "SAC", steps=10)
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
 
