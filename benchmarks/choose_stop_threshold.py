@@ -19,22 +19,16 @@ import argparse
 import json
 from pathlib import Path
 
-import numpy as np
-
 from sandshape.atomic import atomic_write
 from sandshape.commands.goal_choice import validation_goal_set
 from sandshape.evaluate.chunks import EvalConfig
-from sandshape.evaluate.harness import evaluate
+from sandshape.evaluate.harness import evaluate, pooled_values
 from sandshape.evaluate.seeds import parse_seeds
 from sandshape.evaluate.stats import wilcoxon_p
 from sandshape.policy.file import META_KEY, read_header
 from sandshape.policy.strategy import DEFAULT_STOP_THRESHOLD
 
 P_RULE = 1e-3
-
-
-def pooled(evaluations, method: str, metric: str) -> np.ndarray:
-    return np.concatenate([e.results[method].values[metric] for e in evaluations])
 
 
 def choose(policy: str, thresholds: list[float], seeds: list[int], episodes: int, workers: int):
@@ -45,12 +39,12 @@ def choose(policy: str, thresholds: list[float], seeds: list[int], episodes: int
         evaluate(methods, goals, EvalConfig(episodes=episodes, seed=s, workers=workers))
         for s in seeds
     ]
-    base_hd = pooled(evaluations, "bcpp", "height_diff_mm")
-    base_steps = pooled(evaluations, "bcpp", "execution_steps")
+    base_hd = pooled_values(evaluations, "bcpp", "height_diff_mm")
+    base_steps = pooled_values(evaluations, "bcpp", "execution_steps")
     rows = []
     for t, method in zip(thresholds, methods[1:], strict=True):
-        hd = pooled(evaluations, method, "height_diff_mm")
-        steps = pooled(evaluations, method, "execution_steps")
+        hd = pooled_values(evaluations, method, "height_diff_mm")
+        steps = pooled_values(evaluations, method, "execution_steps")
         p = wilcoxon_p(steps, base_steps)
         fewer = steps.mean() < base_steps.mean() and p < P_RULE
         rows.append(

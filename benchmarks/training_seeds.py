@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from sandshape.evaluate.chunks import EvalConfig
-from sandshape.evaluate.harness import evaluate, family_of_episodes
+from sandshape.evaluate.harness import evaluate, family_of_episodes, pooled_values
 from sandshape.evaluate.seeds import parse_seeds
 from sandshape.evaluate.stats import wilcoxon_p
 from sandshape.evaluate.training_seeds import seed_study
@@ -47,9 +47,7 @@ def held_out_row(evaluations, held: str, family: str, paired: str) -> dict:
     mine = np.concatenate([family_of_episodes(e) == family for e in evaluations])
 
     def scores(method: str) -> np.ndarray:
-        return np.concatenate([e.results[method].values["height_diff_mm"] for e in evaluations])[
-            mine
-        ]
+        return pooled_values(evaluations, method, "height_diff_mm")[mine]
 
     base, lofo, full = scores(BASELINE), scores(held), scores(paired)
     return {

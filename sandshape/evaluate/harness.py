@@ -117,6 +117,12 @@ def scored(values: dict[str, np.ndarray], metric: str) -> np.ndarray:
     return ok
 
 
+def pooled_values(evaluations: Sequence[Evaluation], method: str, key: str) -> np.ndarray:
+    """``(E,)`` one per-episode value of ``method`` over the episodes of every evaluation (one
+    per evaluation seed), in order."""
+    return np.concatenate([np.asarray(e.results[method].values[key]) for e in evaluations])
+
+
 def family_of_episodes(evaluation: Evaluation) -> np.ndarray:
     """Goal family of every episode (the same for every method)."""
     first = evaluation.results[evaluation.methods[0]]

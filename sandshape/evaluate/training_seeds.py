@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from sandshape.errors import ConfigError
-from sandshape.evaluate.harness import Evaluation, family_of_episodes
+from sandshape.evaluate.harness import Evaluation, family_of_episodes, pooled_values
 from sandshape.evaluate.intervals import (
     CONFIDENCE,
     RESAMPLES,
@@ -37,11 +37,6 @@ from sandshape.evaluate.intervals import (
 from sandshape.evaluate.stats import wilcoxon_p
 
 METRIC = "height_diff_mm"
-
-
-def _scores(evaluations: Sequence[Evaluation], method: str, metric: str) -> np.ndarray:
-    """``(E,)`` the method's scores over the pooled episodes of every evaluation seed."""
-    return np.concatenate([np.asarray(e.results[method].values[metric]) for e in evaluations])
 
 
 def median_run(means: Sequence[float]) -> int:
@@ -90,9 +85,9 @@ def seed_study(
     if missing:
         raise ConfigError(f"not among the evaluated methods: {', '.join(missing)}")
     families = np.concatenate([family_of_episodes(e) for e in evaluations])
-    goals = np.concatenate([e.results[baseline].values["goal_index"] for e in evaluations])
-    base = _scores(evaluations, baseline, metric)
-    scores = np.stack([_scores(evaluations, run, metric) for run in runs])  # (R, E)
+    goals = pooled_values(evaluations, baseline, "goal_index")
+    base = pooled_values(evaluations, baseline, metric)
+    scores = np.stack([pooled_values(evaluations, run, metric) for run in runs])  # (R, E)
     means = scores.mean(axis=1)
     per_run = [
         {

@@ -148,17 +148,10 @@ class NearIndex:
         candidate; its distance is then that goal's, not the smallest). ``skip`` ``(N,)``: a
         reference index each goal is not compared with (itself, in a set against itself).
         """
-        if h0 != self.reference.h0:
-            raise ConfigError(
-                f"goals at h0 = {h0} m cannot be compared with h0 = {self.reference.h0} m"
-            )
+        self._check_bed(h0)
         if len(self.reference) == 0 or len(heights) == 0:
             return [None] * len(heights)
-        size = _frames(heights, h0)[1]
-        if size > self.size:
-            self._prepare(size)
-        a = _frames(heights, h0, self.size)[0]
-        parts_a, extent_a = _sorted_parts(a), _extents(a)
+        a, parts_a, extent_a = self._query(heights, h0)
         found: list[tuple[int, float] | None] = []
         for i in range(len(a)):
             bound = np.abs(self._parts - parts_a[i]).max(axis=(1, 2))
@@ -180,6 +173,21 @@ class NearIndex:
             found.append((best_j, best) if best <= within else None)
         return found
 
+    def _check_bed(self, h0: float) -> None:
+        if h0 != self.reference.h0:
+            raise ConfigError(
+                f"goals at h0 = {h0} m cannot be compared with h0 = {self.reference.h0} m"
+            )
+
+    def _query(self, heights: np.ndarray, h0: float) -> tuple[np.ndarray, ...]:
+        """``(frames, sorted parts, extents)`` of the queried goals, on the reference's frame
+        size (grown first if the queried goals need a larger one)."""
+        size = _frames(heights, h0)[1]
+        if size > self.size:
+            self._prepare(size)
+        a = _frames(heights, h0, self.size)[0]
+        return a, _sorted_parts(a), _extents(a)
+
     def _exact(self, a: np.ndarray, extent: int, part: np.ndarray) -> np.ndarray:
         """Distances of frame ``a`` (of extent ``extent``) to reference goals ``part``, on frames
         cropped to the largest extent among them: every change lies in the top-left corner
@@ -191,17 +199,10 @@ class NearIndex:
     def within(self, heights: np.ndarray, h0: float, tol: float = RULE_TOL) -> list[np.ndarray]:
         """Per goal of ``heights`` ``(N, H, W)`` [m] every reference index within ``tol`` [m]
         of it (sorted), each by the exact distance."""
-        if h0 != self.reference.h0:
-            raise ConfigError(
-                f"goals at h0 = {h0} m cannot be compared with h0 = {self.reference.h0} m"
-            )
+        self._check_bed(h0)
         if len(self.reference) == 0 or len(heights) == 0:
             return [np.zeros(0, dtype=np.int64) for _ in range(len(heights))]
-        size = _frames(heights, h0)[1]
-        if size > self.size:
-            self._prepare(size)
-        a = _frames(heights, h0, self.size)[0]
-        parts_a, extent_a = _sorted_parts(a), _extents(a)
+        a, parts_a, extent_a = self._query(heights, h0)
         found = []
         for i in range(len(a)):
             bound = np.abs(self._parts - parts_a[i]).max(axis=(1, 2))
@@ -288,7 +289,7 @@ def near_duplicate_groups(goals: GoalSet, tol: float = RULE_TOL) -> np.ndarray:
     shapes, first_goal, shape_of = np.unique(
         symmetry_id.min(axis=1), return_index=True, return_inverse=True
     )
-    distinct = subset(goals, first_goal)
+    distinct = goals.subset(first_goal)
     neighbours = NearIndex(distinct).within(distinct.heights, distinct.h0, tol)
     rows = np.repeat(np.arange(shapes.size), [n.size for n in neighbours])
     cols = np.concatenate(neighbours)
@@ -298,15 +299,3 @@ def near_duplicate_groups(goals: GoalSet, tol: float = RULE_TOL) -> np.ndarray:
     _, first = np.unique(labels, return_index=True)
     order = np.argsort(np.argsort(first))
     return order[labels]
-
-
-def subset(goals: GoalSet, index: np.ndarray) -> GoalSet:
-    """The goals at ``index``, as a set of their own."""
-    return GoalSet(
-        goals.heights[index],
-        goals.families[index],
-        goals.seeds[index],
-        [goals.params[i] for i in index],
-        goals.cell_size,
-        goals.h0,
-    )

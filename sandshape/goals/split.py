@@ -15,7 +15,7 @@ import numpy as np
 
 from sandshape.errors import ConfigError
 from sandshape.goals.goal import GoalSet
-from sandshape.goals.near import RULE_TOL, near_duplicate_groups, subset
+from sandshape.goals.near import RULE_TOL, near_duplicate_groups
 
 #: Seed of the split: one validation set for every training seed, the one that
 #: ``--goals validation`` names.
@@ -78,4 +78,4 @@ def split_apart(
             f"no goal of these {len(goals)} can be held out for validation: every family is one "
             "group of near-duplicates"
         )
-    return subset(goals, np.flatnonzero(~held)), subset(goals, np.flatnonzero(held))
+    return goals.subset(~held), goals.subset(held)

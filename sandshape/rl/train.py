@@ -31,7 +31,6 @@ from sandshape.env.sand_env import load_default_goals
 from sandshape.episodes.metrics import PAPER_METRICS
 from sandshape.errors import ConfigError, PolicyFileError, Terminated, raise_terminated
 from sandshape.goals import GoalSet
-from sandshape.goals.near import subset
 from sandshape.goals.split import split_apart
 from sandshape.planners.bcpp import BcppStrategy
 from sandshape.policy.algos import algorithm, algorithm_of
@@ -305,8 +304,7 @@ class RunFolder:
         self.max_minutes = max_minutes
         goals = goals if goals is not None else load_default_goals("train")
         if config.hold_out_family:
-            kept = np.flatnonzero(np.asarray(goals.families) != config.hold_out_family)
-            goals = subset(goals, kept)
+            goals = goals.subset(goals.families != config.hold_out_family)
         self.train_goals, self.val_goals = split_apart(goals, config.val_fraction)
         self.env_config = config.env_config()
         self.history: list[dict] = []

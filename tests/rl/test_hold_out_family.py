@@ -7,7 +7,6 @@ from rl_helpers import tiny_config
 
 from sandshape.errors import ConfigError
 from sandshape.goals import load_shipped_goals
-from sandshape.goals.near import subset
 from sandshape.rl.dagger_config import DaggerConfig
 from sandshape.rl.train import Trainer
 
@@ -15,7 +14,7 @@ from sandshape.rl.train import Trainer
 def test_the_held_out_family_is_left_out_of_training_and_validation(tmp_path):
     goals = load_shipped_goals("train")
     keep = np.concatenate([np.flatnonzero(goals.families == f)[:6] for f in ("l", "fresco")])
-    trainer = Trainer(tiny_config(hold_out_family="fresco"), tmp_path, goals=subset(goals, keep))
+    trainer = Trainer(tiny_config(hold_out_family="fresco"), tmp_path, goals=goals.subset(keep))
     assert set(trainer.train_goals.families.tolist()) == {"l"}
     assert set(trainer.val_goals.families.tolist()) == {"l"}
 
