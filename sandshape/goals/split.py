@@ -68,7 +68,7 @@ def split_apart(
         for k in rng.permutation(ids.size):
             if taken >= target:
                 break
-            if held[mine][groups[mine] == ids[k]].any():
+            if held[groups == ids[k]].any():  # taken whole with another family
                 continue
             if taken + sizes[k] <= target or taken == 0 and sizes[k] == sizes.min():
                 held |= groups == ids[k]
